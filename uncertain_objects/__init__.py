@@ -1,0 +1,46 @@
+"""uncertain_objects: uncertain lidar detections as confidence hulls for planners.
+
+An uncertain object is a Gaussian over the paper's parameter vector
+``[x, y, log l, log w, sin 2phi, cos 2phi]`` (sensor frame, metres, radians). This
+package turns such objects into convex hulls that hold the true footprint with a
+stated probability, checks hulls against ego footprints through FCL, and bounds the
+collision probability of a plan. It depends on numpy, scipy, shapely and python-fcl
+only.
+"""
+
+from uncertain_objects.boxes import UncertainBox, UncertainBoxes
+from uncertain_objects.collision import CollisionChecker, collides, distance
+from uncertain_objects.coverage import coverage_level
+from uncertain_objects.hull import Hull, confidence_hull, confidence_hulls
+from uncertain_objects.metrics import entropy, multiplicative_std, total_variance
+from uncertain_objects.prediction import predict
+from uncertain_objects.probability import (
+    CollisionProbability,
+    collision_probability,
+    collision_probability_bound,
+    risk_bound,
+)
+from uncertain_objects.sampling import sample_footprints
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "CollisionChecker",
+    "CollisionProbability",
+    "Hull",
+    "UncertainBox",
+    "UncertainBoxes",
+    "collides",
+    "collision_probability",
+    "collision_probability_bound",
+    "confidence_hull",
+    "confidence_hulls",
+    "coverage_level",
+    "distance",
+    "entropy",
+    "multiplicative_std",
+    "predict",
+    "risk_bound",
+    "sample_footprints",
+    "total_variance",
+]

@@ -1,0 +1,5 @@
+import sys
+
+from uncertain_objects.cli import main
+
+sys.exit(main())

@@ -1,0 +1,5 @@
+"""Placeholder: replaced by its implementation (issue 2)."""
+
+
+def coverage_level(*a, **k):
+    raise NotImplementedError("coverage_level")
