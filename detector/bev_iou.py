@@ -1,0 +1,244 @@
+"""Rotated bird's-eye-view IoU and non-maximum suppression, vectorised in numpy.
+
+A BEV box is a row ``[x, y, l, w, yaw]``: centre (x, y) [m], length l [m] along the
+heading yaw [rad] (counter-clockwise from +x), width w [m] across it. Any right-handed
+(or consistently mirrored) ground-plane frame serves, since IoU does not change under a
+rigid motion or a reflection applied to both boxes; the project uses the sensor frame.
+
+The intersection of two rectangles is found by Sutherland-Hodgman clipping of one by
+the four edges of the other, batched over all pairs: each polygon is a fixed number of
+vertex slots, slots past the polygon's last vertex repeat that vertex (zero-length
+edges add no area), and every clip stage compacts its output with a stable sort. A
+circumscribed-circle and axis-aligned-box prefilter skips the pairs that cannot meet.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["bev_corners", "bev_iou", "bev_iou_paired", "rotated_nms"]
+
+# Pairs clipped per batch: bounds the memory of the (pairs, slots, 2) work arrays.
+_CHUNK = 32768
+# Relative tolerance of the inside test: vertices within it of a clip line count as
+# inside, so rounding noise along shared edges creates no spurious crossings.
+_REL_TOL = 1e-12
+
+
+def _check_boxes(name: str, boxes) -> np.ndarray:
+    arr = np.asarray(boxes, dtype=np.float64)
+    if arr.ndim == 1 and arr.shape == (5,):
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != 5:
+        raise ValueError(f"{name} must have shape (N, 5) [x, y, l, w, yaw], got {arr.shape}")
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        i, j = (int(k) for k in np.argwhere(bad)[0])
+        raise ValueError(f"{name} must be finite, got {arr[i, j]!r} at row {i}, column {j}")
+    neg = arr[:, 2:4] < 0
+    if neg.any():
+        i, j = (int(k) for k in np.argwhere(neg)[0])
+        field = "l" if j == 0 else "w"
+        raise ValueError(f"{name}[{i}] {field} must be >= 0 [m], got {arr[i, 2 + j]!r}")
+    return arr
+
+
+def bev_corners(boxes) -> np.ndarray:
+    """Corners of BEV boxes, counter-clockwise.
+
+    Parameters
+    ----------
+    boxes : (N, 5) array ``[x, y, l, w, yaw]`` [m, m, m, m, rad].
+
+    Returns
+    -------
+    (N, 4, 2) array of corner coordinates [m], front-left first, counter-clockwise.
+
+    Examples
+    --------
+    >>> bev_corners([[0.0, 0.0, 2.0, 1.0, 0.0]])[0].tolist()
+    [[1.0, 0.5], [-1.0, 0.5], [-1.0, -0.5], [1.0, -0.5]]
+    """
+    b = _check_boxes("boxes", boxes)
+    return _corners(b)
+
+
+def _corners(b: np.ndarray) -> np.ndarray:
+    c, s = np.cos(b[:, 4]), np.sin(b[:, 4])
+    hl, hw = 0.5 * b[:, 2], 0.5 * b[:, 3]
+    lx = np.stack([hl, -hl, -hl, hl], axis=1)
+    ly = np.stack([hw, hw, -hw, -hw], axis=1)
+    x = b[:, 0:1] + c[:, None] * lx - s[:, None] * ly
+    y = b[:, 1:2] + s[:, None] * lx + c[:, None] * ly
+    return np.stack([x, y], axis=2)
+
+
+def _clip(poly: np.ndarray, q0: np.ndarray, q1: np.ndarray, tol: np.ndarray) -> np.ndarray:
+    """Clip convex polygons (P, K, 2) by the left half-planes of edges q0 -> q1 (P, 2).
+
+    Returns (P, K + 1, 2): the clipped polygons, padded by repeating the last vertex
+    (an empty result is all zeros).
+    """
+    n_pairs, k = poly.shape[:2]
+    e = q1 - q0
+    rel = poly - q0[:, None, :]
+    d = e[:, None, 0] * rel[..., 1] - e[:, None, 1] * rel[..., 0]
+    inside = d >= -tol[:, None]
+    nxt = np.roll(poly, -1, axis=1)
+    d_next = np.roll(d, -1, axis=1)
+    crossing = inside != np.roll(inside, -1, axis=1)
+    denom = np.where(crossing, d - d_next, 1.0)
+    t = np.where(crossing, d / denom, 0.0)
+    cut = poly + t[..., None] * (nxt - poly)
+    # Interleave: vertex i (when inside), then the crossing on edge i -> i+1.
+    cand = np.stack([poly, cut], axis=2).reshape(n_pairs, 2 * k, 2)
+    valid = np.stack([inside, crossing], axis=2).reshape(n_pairs, 2 * k)
+    order = np.argsort(~valid, axis=1, kind="stable")[:, : k + 1]
+    out = np.take_along_axis(cand, order[..., None], axis=1)
+    count = valid.sum(axis=1)
+    last = np.take_along_axis(out, np.maximum(count - 1, 0)[:, None, None], axis=1)
+    slot = np.arange(k + 1)[None, :]
+    out = np.where((slot >= count[:, None])[..., None], last, out)
+    out[count == 0] = 0.0
+    return out
+
+
+def _polygon_area(poly: np.ndarray) -> np.ndarray:
+    x, y = poly[..., 0], poly[..., 1]
+    return 0.5 * np.sum(x * np.roll(y, -1, axis=-1) - np.roll(x, -1, axis=-1) * y, axis=-1)
+
+
+def _intersection_area(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Intersection areas of paired boxes a[i], b[i] (P, 5), in chunks."""
+    out = np.empty(len(a))
+    for start in range(0, len(a), _CHUNK):
+        sa, sb = a[start:start + _CHUNK].copy(), b[start:start + _CHUNK].copy()
+        # Work relative to b's centre: smaller coordinates, smaller rounding.
+        centre = sb[:, 0:2].copy()
+        sa[:, 0:2] -= centre
+        sb[:, 0:2] = 0.0
+        poly = _corners(sa)
+        clip = _corners(sb)
+        scale = np.hypot(sa[:, 0], sa[:, 1]) + np.hypot(sa[:, 2], sa[:, 3]) \
+            + np.hypot(sb[:, 2], sb[:, 3]) + 1e-300
+        for edge in range(4):
+            q0, q1 = clip[:, edge], clip[:, (edge + 1) % 4]
+            tol = _REL_TOL * np.hypot(*(q1 - q0).T) * scale
+            poly = _clip(poly, q0, q1, tol)
+        out[start:start + _CHUNK] = np.maximum(_polygon_area(poly), 0.0)
+    return out
+
+
+def _may_overlap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cheap necessary test for paired boxes: circumscribed circles and bounding boxes."""
+    dx, dy = np.abs(a[:, 0] - b[:, 0]), np.abs(a[:, 1] - b[:, 1])
+    ra = 0.5 * np.hypot(a[:, 2], a[:, 3])
+    rb = 0.5 * np.hypot(b[:, 2], b[:, 3])
+    near = dx * dx + dy * dy <= (ra + rb) ** 2
+
+    def half_extents(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        c, s = np.abs(np.cos(x[:, 4])), np.abs(np.sin(x[:, 4]))
+        return 0.5 * (x[:, 2] * c + x[:, 3] * s), 0.5 * (x[:, 2] * s + x[:, 3] * c)
+
+    ax, ay = half_extents(a)
+    bx, by = half_extents(b)
+    return near & (dx <= ax + bx) & (dy <= ay + by)
+
+
+def _paired_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    iou = np.zeros(len(a))
+    cand = np.flatnonzero(_may_overlap(a, b))
+    if cand.size == 0:
+        return iou
+    ac, bc = a[cand], b[cand]
+    inter = _intersection_area(ac, bc)
+    union = ac[:, 2] * ac[:, 3] + bc[:, 2] * bc[:, 3] - inter
+    with np.errstate(divide="ignore", invalid="ignore"):
+        val = np.where(union > 0, inter / np.where(union > 0, union, 1.0), 0.0)
+    iou[cand] = np.clip(val, 0.0, 1.0)
+    return iou
+
+
+def bev_iou_paired(a, b) -> np.ndarray:
+    """IoU of paired BEV boxes: ``iou[i] = IoU(a[i], b[i])``.
+
+    Parameters
+    ----------
+    a, b : (P, 5) arrays ``[x, y, l, w, yaw]`` [m, m, m, m, rad], same frame.
+
+    Returns
+    -------
+    (P,) array in [0, 1]; a pair of zero-area boxes has IoU 0.
+    """
+    a = _check_boxes("a", a)
+    b = _check_boxes("b", b)
+    if len(a) != len(b):
+        raise ValueError(f"a and b must have the same length, got {len(a)} and {len(b)}")
+    return _paired_iou(a, b)
+
+
+def bev_iou(a, b) -> np.ndarray:
+    """Rotated IoU of every box in ``a`` with every box in ``b`` on the ground plane.
+
+    Parameters
+    ----------
+    a : (N, 5) array ``[x, y, l, w, yaw]`` [m, m, m, m, rad].
+    b : (M, 5) array, same frame.
+
+    Returns
+    -------
+    (N, M) array of IoU in [0, 1].
+
+    Examples
+    --------
+    >>> box = [0.0, 0.0, 2.0, 2.0, 0.0]
+    >>> float(bev_iou([box], [[1.0, 0.0, 2.0, 2.0, 0.0]])[0, 0])  # half overlap: 2 / 6
+    0.3333333333333333
+    """
+    a = _check_boxes("a", a)
+    b = _check_boxes("b", b)
+    n, m = len(a), len(b)
+    out = np.zeros((n, m))
+    if n == 0 or m == 0:
+        return out
+    ia, ib = np.divmod(np.arange(n * m), m)
+    return _paired_iou(a[ia], b[ib]).reshape(n, m)
+
+
+def rotated_nms(boxes, scores, iou_threshold: float) -> np.ndarray:
+    """Greedy non-maximum suppression with rotated BEV IoU.
+
+    The highest-scoring remaining box is kept and every remaining box whose IoU with it
+    exceeds ``iou_threshold`` is dropped, until none remain; ties in score keep the
+    earlier index first.
+
+    Parameters
+    ----------
+    boxes : (N, 5) array ``[x, y, l, w, yaw]`` [m, m, m, m, rad].
+    scores : (N,) array of finite scores.
+    iou_threshold : IoU above which a lower-scoring box is suppressed, in [0, 1].
+
+    Returns
+    -------
+    (K,) int64 indices into ``boxes`` of the kept boxes, by decreasing score.
+    """
+    b = _check_boxes("boxes", boxes)
+    s = np.asarray(scores, dtype=np.float64)
+    if s.shape != (len(b),):
+        raise ValueError(f"scores must have shape ({len(b)},), got {s.shape}")
+    if not np.all(np.isfinite(s)):
+        raise ValueError(f"scores must be finite, got {s[~np.isfinite(s)][0]!r}")
+    thr = float(iou_threshold)
+    if not (0.0 <= thr <= 1.0):
+        raise ValueError(f"iou_threshold must lie in [0, 1], got {iou_threshold!r}")
+    order = np.argsort(-s, kind="stable")
+    kept: list[int] = []
+    while order.size:
+        top = order[0]
+        kept.append(int(top))
+        rest = order[1:]
+        if rest.size == 0:
+            break
+        iou = _paired_iou(np.repeat(b[top:top + 1], rest.size, axis=0), b[rest])
+        order = rest[iou <= thr]
+    return np.asarray(kept, dtype=np.int64)
