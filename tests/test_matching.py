@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from uncertain_objects.matching import DEFAULT_RADIUS, match_detections
+from uncertain_objects.boxes import UncertainBoxes, box_corners
+from uncertain_objects.matching import DEFAULT_RADIUS, match_boxes, match_detections
 
 
 def _match(det, dl, ds, gt, gl, **kw):
@@ -129,3 +130,16 @@ def test_bad_input_names_the_field(kwargs, field):
     args.update(kwargs)
     with pytest.raises(ValueError, match=field):
         match_detections(**args)
+
+
+def test_match_boxes_uses_box_centres_labels_and_scores():
+    dets = UncertainBoxes(np.array([[0.0, 0.0, 1.5, 0.6, 0.0, 1.0],
+                                    [10.0, 0.0, 0.0, -0.7, 0.0, 1.0]]),
+                          labels=["Car", "Pedestrian"], scores=[0.4, 0.8])
+    gt = box_corners(np.array([1.5, 10.5, 30.0]), 0.0, 0.3, 4.0, 1.8)
+    m = match_boxes(dets, gt, ["Car", "Pedestrian", "Car"])
+    assert m.pairs.tolist() == [[1, 1], [0, 0]] and m.unmatched_gt.tolist() == [2]
+    with pytest.raises(ValueError, match="gt_corners"):
+        match_boxes(dets, np.zeros((3, 2)), ["Car"] * 3)
+    with pytest.raises(ValueError, match="detections"):
+        match_boxes(dets.mean, gt, ["Car"] * 3)

@@ -33,11 +33,12 @@ from typing import NamedTuple
 import numpy as np
 
 from uncertain_objects._validate import check_finite
+from uncertain_objects.boxes import UncertainBoxes
 
 DEFAULT_RADIUS: Mapping[str, float] = {"Car": 2.0, "Pedestrian": 1.0, "Cyclist": 1.0}
 """Matching radius per class [m] between detected and true centres."""
 
-__all__ = ["DEFAULT_RADIUS", "MatchResult", "match_detections"]
+__all__ = ["DEFAULT_RADIUS", "MatchResult", "match_boxes", "match_detections"]
 
 
 class MatchResult(NamedTuple):
@@ -166,3 +167,30 @@ def match_detections(det_centres, det_labels: Sequence[str], det_scores, gt_cent
     matched_det[pairs_arr[:, 0]] = True
     return MatchResult(pairs_arr, np.flatnonzero(~matched_det).astype(np.int64),
                        np.flatnonzero(~taken).astype(np.int64))
+
+
+def match_boxes(detections, gt_corners, gt_labels: Sequence[str],
+                radius: Mapping[str, float] | float = DEFAULT_RADIUS) -> MatchResult:
+    """:func:`match_detections` for detector output against true footprints.
+
+    Parameters
+    ----------
+    detections : UncertainBoxes (N), their mean centres, labels and scores are used.
+    gt_corners : array_like (M, 4, 2), true footprint corners [m], same frame.
+    gt_labels : sequence of M str.
+    radius : as in :func:`match_detections`.
+
+    Returns
+    -------
+    MatchResult; ``detections[pairs[:, 0]]`` and ``gt_corners[pairs[:, 1]]`` are the
+    matched rows that :meth:`uncertain_objects.calibration.Calibrator.fit` takes.
+    """
+    if not isinstance(detections, UncertainBoxes):
+        raise ValueError(f"detections must be UncertainBoxes, got {type(detections).__name__}")
+    gt = check_finite("gt_corners", np.asarray(gt_corners, dtype=np.float64))
+    if gt.ndim == 1 and gt.size == 0:
+        gt = gt.reshape(0, 4, 2)
+    if gt.ndim != 3 or gt.shape[1:] != (4, 2):
+        raise ValueError(f"gt_corners must have shape (M, 4, 2), got shape {gt.shape}")
+    return match_detections(detections.mean[:, :2], detections.labels, detections.scores,
+                            gt.mean(axis=1), gt_labels, radius)
