@@ -1,0 +1,292 @@
+"""Calibration: variance scales by maximum likelihood, conformal levels, persistence.
+
+Synthetic detections with known miscalibration: each object has a true covariance
+(varied, correlated within and across groups); its true parameters are drawn from
+N(mean, true_cov) and the detection *reports* ``factor * true_cov``. The fitted scale
+must then be ``1 / factor``.
+"""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from uncertain_objects.boxes import UncertainBoxes, box_corners
+from uncertain_objects.calibration import (
+    FORMAT_VERSION,
+    Calibrator,
+    ClassCalibration,
+    conformal_level,
+    fit_variance_scales,
+    min_calibration_size,
+    scale_covariances,
+    true_parameters,
+)
+
+FACTORS = (0.5, 2.0)
+
+
+def synthetic(n, rng, factor=1.0, labels=("Car",)):
+    """Detections (means, reported covs), true params, true covariance factors."""
+    ang = rng.uniform(-np.pi, np.pi, n)
+    r = rng.uniform(0.8, 1.0, n)  # network (sin, cos) means lie inside the circle
+    mean = np.column_stack([
+        rng.uniform(-40, 40, n), rng.uniform(-20, 20, n),
+        np.log(rng.uniform(3.8, 5.0, n)), np.log(rng.uniform(1.6, 2.0, n)),
+        r * np.sin(2 * ang), r * np.cos(2 * ang)])
+    std = np.column_stack([rng.uniform(0.1, 0.8, (n, 2)), rng.uniform(0.02, 0.08, (n, 2)),
+                           rng.uniform(0.03, 0.25, (n, 2))])
+    # Mixing matrix near the identity: correlated within and across groups.
+    A = std[:, :, None] * (np.eye(6) + 0.3 * rng.standard_normal((n, 6, 6)))
+    true_cov = A @ np.swapaxes(A, 1, 2)
+    truth = mean + np.einsum("kij,kj->ki", A, rng.standard_normal((n, 6)))
+    lab = [labels[i % len(labels)] for i in range(n)]
+    return UncertainBoxes(mean, cov=factor * true_cov, labels=lab), truth
+
+
+# --------------------------------------------------------------------------- truth
+
+
+def test_true_parameters_from_corners_either_order_and_from_params():
+    rng = np.random.default_rng(0)
+    x, y = rng.uniform(-10, 10, (2, 50))
+    yaw = rng.uniform(-np.pi, np.pi, 50)
+    l, w = rng.uniform(2, 5, 50), rng.uniform(0.5, 1.9, 50)
+    corners = box_corners(x, y, yaw, l, w)
+    for c in (corners, corners[:, ::-1], np.roll(corners, 1, axis=1)):
+        p, back = true_parameters(c)
+        np.testing.assert_allclose(p[:, :2], np.column_stack([x, y]), atol=1e-12)
+        np.testing.assert_allclose(np.exp(p[:, 2:4]), np.column_stack([l, w]), rtol=1e-12)
+        np.testing.assert_allclose(p[:, 4:], np.column_stack([np.sin(2 * yaw),
+                                                              np.cos(2 * yaw)]), atol=1e-12)
+        assert back is c
+    # Parameter vectors: (sin, cos) off the circle and l < w come back canonical.
+    vec = np.column_stack([x, y, np.log(w), np.log(l), 0.5 * np.sin(2 * yaw),
+                           0.5 * np.cos(2 * yaw)])
+    p, c = true_parameters(vec)
+    np.testing.assert_allclose(np.exp(p[:, 2:4]), np.column_stack([l, w]), rtol=1e-12)
+    np.testing.assert_allclose(p[:, 4:], -np.column_stack([np.sin(2 * yaw),
+                                                           np.cos(2 * yaw)]), atol=1e-12)
+    np.testing.assert_allclose(np.hypot(p[:, 4], p[:, 5]), 1.0)
+    assert c.shape == (50, 4, 2)
+
+
+@pytest.mark.parametrize("bad, match", [
+    (np.zeros((3, 5)), "shape"),
+    (np.array([[[0, 0], [2, 0], [2, 1], [0, 1.5]]], dtype=float), r"true_corners\[0\]"),
+    (np.array([[[0, 0], [2, 0], [3, 1], [1, 1]]], dtype=float), r"true_corners\[0\]"),
+    (np.array([[[0, 0], [0, 0], [0, 0], [0, 0]]], dtype=float), r"true_corners\[0\]"),
+    (np.array([[[0, 0], [2, 0], [2, np.nan], [0, 1]]]), "finite"),
+])
+def test_true_parameters_rejects_bad_footprints(bad, match):
+    with pytest.raises(ValueError, match=match):
+        true_parameters(bad)
+
+
+# --------------------------------------------------------------------------- step 1
+
+
+@pytest.mark.parametrize("factor", FACTORS)
+def test_scale_recovers_inverse_miscalibration(factor):
+    n = 3000
+    rng = np.random.default_rng(100 + int(10 * factor))
+    boxes, truth = synthetic(n, rng, factor)
+    fit = fit_variance_scales(boxes.mean, boxes.cov, truth)
+    got = np.array(fit.scales) * factor  # 1 when the inverse factor is recovered
+    se = np.array(fit.scale_se) * factor
+    print(f"factor {factor}: fitted scale * factor = {np.round(got, 4)}, se {np.round(se, 4)}")
+    assert fit.n_used == (n, n, n)
+    # 10 % is >= 3.8 standard errors at n = 3000 (se(log s) = 1/sqrt(n) for d = 2,
+    # about sqrt(2/n) for the heading, whose angle is one observed dimension).
+    assert np.all(np.abs(got - 1.0) < 0.10)
+    assert np.all(np.abs(got - 1.0) < 4.0 * se)
+
+
+def test_scale_standard_error_matches_the_spread_over_replications():
+    reps, n = 40, 200
+    rng = np.random.default_rng(5)
+    logs, ses = [], []
+    for _ in range(reps):
+        boxes, truth = synthetic(n, rng)
+        fit = fit_variance_scales(boxes.mean, boxes.cov, truth)
+        logs.append(np.log(fit.scales))
+        ses.append(np.array(fit.scale_se) / np.array(fit.scales))
+    spread = np.std(logs, axis=0, ddof=1)
+    claimed = np.mean(ses, axis=0)
+    # The sample SD of 40 values has relative SE 1/sqrt(2 * 39) = 11 %: allow 3 of them.
+    assert np.all(np.abs(spread / claimed - 1.0) < 0.34), (spread, claimed)
+    # And the estimates centre on 1 (mean of 40 within 3 SE of the mean).
+    assert np.all(np.abs(np.mean(logs, axis=0)) < 3 * claimed / math.sqrt(reps) + 0.01)
+
+
+def test_naive_unit_circle_gaussian_would_halve_heading_scale():
+    """Why the heading uses the projected normal: with the mean on the circle and small
+    variance the true point carries only tangential information."""
+    rng = np.random.default_rng(11)
+    n = 2000
+    ang = rng.uniform(-np.pi, np.pi, n)
+    mu = np.column_stack([np.sin(ang), np.cos(ang)])
+    sd = 0.05
+    draw = mu + sd * rng.standard_normal((n, 2))
+    unit = draw / np.linalg.norm(draw, axis=1, keepdims=True)
+    naive = np.mean(np.sum((unit - mu) ** 2, axis=1) / sd**2) / 2
+    assert abs(naive - 0.5) < 0.05
+    mean = np.column_stack([np.zeros((n, 2)), np.full(n, 1.4), np.full(n, 0.6), mu])
+    cov = np.tile(np.diag([0.1, 0.1, 0.01, 0.01, sd**2, sd**2]), (n, 1, 1))
+    truth = np.column_stack([mean[:, :4], draw])
+    s = fit_variance_scales(mean, cov, truth).scales[2]
+    assert abs(s - 1.0) < 4 * math.sqrt(2 / n)
+
+
+def test_singular_group_covariances():
+    rng = np.random.default_rng(3)
+    n = 3000
+    boxes, truth = synthetic(n, rng)
+    mean, cov = boxes.mean.copy(), boxes.cov.copy()
+    k = n // 3
+    # Group a: zero variance in position and heading -> those objects drop out there.
+    cov[:k, :2, :] = cov[:k, :, :2] = 0.0
+    cov[:k, 4:, :] = cov[:k, :, 4:] = 0.0
+    # Group b: rank-one heading (the linearised form: along the tangent of the circle).
+    b = slice(k, 2 * k)
+    ang = np.arctan2(mean[b, 4], mean[b, 5])
+    tangent = np.column_stack([np.cos(ang), -np.sin(ang)])
+    sig = rng.uniform(0.05, 0.2, k)
+    cov[b, 4:, 4:] = sig[:, None, None] ** 2 * tangent[:, :, None] * tangent[:, None, :]
+    cov[b, 4:, :4] = cov[b, :4, 4:] = 0.0
+    truth[b, 4:] = mean[b, 4:] + (sig * rng.standard_normal(k))[:, None] * tangent
+    fit = fit_variance_scales(mean, cov, truth)
+    assert fit.n_used[0] == n - k and fit.n_used[1] == n
+    assert n - k - 20 <= fit.n_used[2] <= n - k  # a rank-one truth may miss its segment
+    assert np.all(np.isfinite(fit.scales))
+    assert np.all(np.abs(np.array(fit.scales) - 1.0) < 4 * np.array(fit.scale_se))
+    # All-zero variance: no information anywhere, scale 1 with infinite SE.
+    z = fit_variance_scales(mean[:5], np.zeros((5, 6, 6)), truth[:5])
+    assert z.scales == (1.0, 1.0, 1.0) and z.n_used == (0, 0, 0)
+    assert all(math.isinf(v) for v in z.scale_se)
+
+
+def test_near_square_truth_uses_the_representation_nearer_the_detection():
+    # A near-square object: detected 1.0 x 0.98 at heading 0; the truth, 0.99 x 1.0 at
+    # heading 0, is canonical as 1.0 x 0.99 at 90 degrees, which would put the heading
+    # residual at the far side of the circle.
+    mean = np.array([[0.0, 0.0, np.log(1.0), np.log(0.98), 0.0, 1.0]] * 2)
+    cov = np.tile(np.eye(6) * 1e-2, (2, 1, 1))
+    truth = box_corners(0.0, 0.0, 0.0, np.array([0.99, 0.99]), 1.0)
+    assert true_parameters(truth)[0][0, 5] == pytest.approx(-1.0)
+    fit = fit_variance_scales(mean, cov, truth)
+    assert fit.scales[2] < 0.01 and fit.scales[1] < 0.05
+
+
+def test_scale_covariances_blocks_and_psd():
+    rng = np.random.default_rng(4)
+    boxes, _ = synthetic(20, rng)
+    s = np.array([0.5, 2.0, 3.0])
+    out = scale_covariances(boxes.cov, s)
+    groups = [slice(0, 2), slice(2, 4), slice(4, 6)]
+    for i, gi in enumerate(groups):
+        for j, gj in enumerate(groups):
+            np.testing.assert_allclose(out[:, gi, gj], boxes.cov[:, gi, gj]
+                                       * math.sqrt(s[i] * s[j]), rtol=1e-12)
+    assert np.linalg.eigvalsh(out).min() > -1e-12
+    per_box = scale_covariances(boxes.cov, np.tile(s, (20, 1)))
+    np.testing.assert_array_equal(per_box, out)
+    with pytest.raises(ValueError, match="scales"):
+        scale_covariances(boxes.cov, [1.0, -1.0, 1.0])
+
+
+# --------------------------------------------------------------------------- step 2
+
+
+def test_conformal_level_rank_and_small_n():
+    scores = np.random.default_rng(0).permutation(np.arange(1, 100) / 100)  # n = 99
+    assert conformal_level(scores, 0.9) == 0.9   # ceil(100 * 0.9) = 90th smallest
+    assert conformal_level(scores, 0.5) == 0.5
+    assert conformal_level(scores, 0.99) == 0.99
+    assert [min_calibration_size(p) for p in (0.5, 0.9, 0.95, 0.99)] == [1, 9, 19, 99]
+    for p in (0.5, 0.9, 0.95, 0.99):
+        n = min_calibration_size(p)
+        conformal_level(np.linspace(0.1, 0.9, n), p)
+        with pytest.raises(ValueError, match=f"n={n - 1} .*too few.*need n >= {n}"):
+            conformal_level(np.linspace(0.1, 0.9, n - 1), p)
+    with pytest.raises(ValueError, match="p"):
+        conformal_level(scores, 1.0)
+
+
+def test_fit_refuses_too_few_detections_for_the_level():
+    boxes, truth = synthetic(18, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="n=18 .*too few for p=0.95.*need n >= 19"):
+        Calibrator.fit(boxes, truth, p_levels=(0.9, 0.95))
+
+
+# --------------------------------------------------------------------------- persistence
+
+
+def _hand_built():
+    pooled = ClassCalibration("*", 30, (2.0, 0.5, 1.25), (0.1, 0.05, math.inf), (30, 30, 0),
+                              tuple(np.linspace(0.1, 0.99, 30).tolist()))
+    car = ClassCalibration("Car", 25, (2.1, 0.4, 1.0 / 3.0), (0.1, 0.02, 0.3), (25, 25, 25),
+                           tuple(np.sort(np.random.default_rng(1).uniform(size=25)).tolist()))
+    return Calibrator(pooled, (car,), (("Cyclist", 5, "n=5 < 19"),), (0.5, 0.9), 20)
+
+
+def test_save_load_round_trip_is_exact(tmp_path):
+    cal = _hand_built()
+    path = tmp_path / "calib.json"
+    cal.save(path)
+    back = Calibrator.load(path)
+    assert back == cal
+    assert back.to_json() == cal.to_json()
+    assert json.loads(path.read_text())["version"] == FORMAT_VERSION
+
+
+def test_load_refuses_unknown_version_and_format(tmp_path):
+    d = json.loads(_hand_built().to_json())
+    path = tmp_path / "c.json"
+    path.write_text(json.dumps({**d, "version": FORMAT_VERSION + 1}))
+    with pytest.raises(ValueError, match=f"version {FORMAT_VERSION + 1}.*not supported"):
+        Calibrator.load(path)
+    path.write_text(json.dumps({**d, "format": "something.else"}))
+    with pytest.raises(ValueError, match="format"):
+        Calibrator.load(path)
+    path.write_text("{not json")
+    with pytest.raises(ValueError, match="JSON"):
+        Calibrator.load(path)
+    del d["pooled"]
+    path.write_text(json.dumps(d))
+    with pytest.raises(ValueError, match="malformed"):
+        Calibrator.load(path)
+
+
+def test_apply_scales_by_class_and_agrees_with_single_boxes():
+    cal = _hand_built()
+    rng = np.random.default_rng(2)
+    boxes, _ = synthetic(6, rng, labels=("Car", "Cyclist", "Truck"))
+    boxes = UncertainBoxes(boxes.mean, cov=boxes.cov, labels=boxes.labels,
+                           var_epistemic=boxes.var * 0.25, var_aleatoric=boxes.var * 0.75)
+    out = cal.apply(boxes)
+    for i, b in enumerate(boxes):
+        s = cal.scales(b.label)
+        assert s == ((2.1, 0.4, 1.0 / 3.0) if b.label == "Car" else (2.0, 0.5, 1.25))
+        np.testing.assert_allclose(out.cov[i], scale_covariances(b.cov, s), rtol=1e-12)
+        single = cal.apply(b)
+        np.testing.assert_allclose(single.cov, out.cov[i], rtol=1e-12)
+        np.testing.assert_allclose(single.var_epistemic + single.var_aleatoric, single.var,
+                                   rtol=1e-10)
+    np.testing.assert_array_equal(out.mean, boxes.mean)
+    assert out.labels == boxes.labels
+    np.testing.assert_allclose(out.var_epistemic + out.var_aleatoric, out.var, rtol=1e-10)
+
+
+def test_summary_records_sources_and_levels():
+    s = _hand_built().summary()
+    assert s["classes"]["Car"]["source"] == "own"
+    assert s["classes"]["Cyclist"]["source"] == "pooled"
+    assert s["classes"]["Cyclist"]["reason"] == "n=5 < 19"
+    assert s["classes"]["Cyclist"]["n"] == 5
+    assert s["pooled"]["scales"] == {"position": 2.0, "extent": 0.5, "heading": 1.25}
+    car = _hand_built().classes[0]
+    assert s["classes"]["Car"]["levels"]["0.9"] == car.scores[23]  # ceil(26 * 0.9) = 24th
+    assert s["classes"]["Cyclist"]["levels"] == s["pooled"]["levels"]
+    json.dumps(s)
