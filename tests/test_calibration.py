@@ -17,6 +17,8 @@ from uncertain_objects.calibration import (
     FORMAT_VERSION,
     Calibrator,
     ClassCalibration,
+    _heading_terms,
+    _log_g,
     conformal_level,
     fit_variance_scales,
     min_calibration_size,
@@ -290,3 +292,53 @@ def test_summary_records_sources_and_levels():
     assert s["classes"]["Car"]["levels"]["0.9"] == car.scores[23]  # ceil(26 * 0.9) = 24th
     assert s["classes"]["Cyclist"]["levels"] == s["pooled"]["levels"]
     json.dumps(s)
+
+
+def _projected_normal_density(mu, S, theta):
+    """The heading likelihood's density of the angle of N(mu, S) at angles theta."""
+    u = np.column_stack([np.sin(theta), np.cos(theta)])  # (sin 2phi, cos 2phi) order
+    k = len(theta)
+    C, D, _, _ = _heading_terms(np.tile(mu, (k, 1)), np.tile(S, (k, 1, 1)), u)
+    A = np.einsum("ki,ij,kj->k", u, np.linalg.inv(S), u)
+    return np.exp(-C / 2 + _log_g(D)) / (2 * np.pi * np.sqrt(np.linalg.det(S)) * A)
+
+
+@pytest.mark.parametrize("mu, S", [
+    ([0.9, 0.2], [[0.01, 0.004], [0.004, 0.02]]),   # concentrated
+    ([0.6, 0.5], [[0.3, 0.1], [0.1, 0.2]]),         # wide, skewed
+    ([0.05, -0.02], [[0.5, -0.2], [-0.2, 0.4]]),    # ellipse holds the origin
+])
+def test_heading_likelihood_is_the_projected_normal(mu, S):
+    mu, S = np.array(mu), np.array(S)
+    grid = np.linspace(-np.pi, np.pi, 20001)
+    dens = _projected_normal_density(mu, S, grid)
+    assert abs(np.trapezoid(dens, grid) - 1.0) < 1e-6
+    n, bins = 200_000, 24
+    x = np.random.default_rng(8).multivariate_normal(mu, S, n)
+    counts, edges = np.histogram(np.arctan2(x[:, 0], x[:, 1]), bins=bins, range=(-np.pi, np.pi))
+    prob = np.array([np.trapezoid(dens[(grid >= a) & (grid <= b)], grid[(grid >= a) & (grid <= b)])
+                     for a, b in zip(edges[:-1], edges[1:])])
+    se = np.sqrt(prob * (1 - prob) / n)
+    # Bonferroni over bins: 4 SE each; the bin integrals are exact to ~1e-5.
+    assert np.all(np.abs(counts / n - prob) < 4 * se + 2e-5)
+
+
+def test_log_g_is_continuous_across_its_branches():
+    for edge in (-30.0, 5.0):
+        lo, hi = _log_g(np.array([edge - 1e-9, edge + 1e-9]))
+        assert abs(lo - hi) < 1e-6
+    assert np.all(np.isfinite(_log_g(np.array([-1e8, -1e3, 0.0, 50.0, 1e3]))))
+
+
+def test_conformal_level_holds_marginally_over_calibration_sets():
+    """Continuous scores: P(fresh score <= level) = k / (n + 1) exactly, k = ceil((n+1)p)."""
+    rng = np.random.default_rng(9)
+    reps = 4000
+    for n, p in ((19, 0.95), (30, 0.9), (200, 0.9)):
+        k = math.ceil((n + 1) * p)
+        u = rng.uniform(size=(reps, n))  # uniform scores: the level is its own coverage
+        levels = np.array([conformal_level(row, p) for row in u])
+        want = k / (n + 1)
+        se = math.sqrt(k * (n + 1 - k) / ((n + 1) ** 2 * (n + 2)) / reps)  # Beta(k, n+1-k)
+        assert want >= p
+        assert abs(levels.mean() - want) < 4 * se
