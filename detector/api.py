@@ -1,0 +1,160 @@
+"""Public detector API: :func:`load_detector` and :class:`Detector`.
+
+Examples
+--------
+>>> from detector import load_detector  # doctest: +SKIP
+>>> det = load_detector()  # bundled default, L1 & Dropout  # doctest: +SKIP
+>>> boxes = det.detect(points, T=15)  # uncertain_objects.UncertainBoxes  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from detector.checkpoint import model_from_checkpoint, read_checkpoint
+from detector.inference import Detections, InferenceSettings, run_inference
+from detector.model.configs import REGISTRY, MCMode, get_config
+from detector.model.detector import GridGeometry, TwoStageDetector
+
+__all__ = ["load_detector", "Detector", "DEFAULT_MODEL", "WEIGHTS_DIR", "resolve_device",
+           "check_points"]
+
+DEFAULT_MODEL = "l1_dropout"
+WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
+
+
+def resolve_device(device: str = "auto") -> torch.device:
+    """'auto' (CUDA when available), 'cpu' or 'cuda'."""
+    if device not in ("auto", "cpu", "cuda"):
+        raise ValueError(f"device must be one of auto, cpu, cuda; got {device!r}")
+    if device == "auto":
+        device = "cuda" if torch.cuda.is_available() else "cpu"
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device 'cuda' asked for, but torch sees no CUDA device")
+    return torch.device(device)
+
+
+def check_points(points) -> np.ndarray:
+    """Validate a scan: (N, 4) real numbers ``[x, y, z, intensity]``, all finite.
+
+    Returns a float32 array; raises ValueError naming the problem.
+    """
+    arr = np.asarray(points)
+    if arr.dtype.kind not in "fiu":
+        raise ValueError(f"points must be real numbers, got dtype {arr.dtype}")
+    if arr.ndim != 2 or arr.shape[1] != 4:
+        raise ValueError(f"points must have shape (N, 4) [x, y, z, intensity], "
+                         f"got {arr.shape}")
+    arr = arr.astype(np.float32, copy=False)
+    bad = ~np.isfinite(arr).all(1)
+    if bad.any():
+        raise ValueError(f"points has {int(bad.sum())} rows with NaN or inf "
+                         f"(first at row {int(np.argmax(bad))})")
+    return arr
+
+
+class Detector:
+    """A trained detector with its grid map specification.
+
+    Parameters
+    ----------
+    model : the network (its configuration decides the default MC scheme).
+    spec : the GridSpec it was trained on (any spec with the same layers works: the
+        network is fully convolutional).
+    device : torch device.
+    """
+
+    def __init__(self, model: TwoStageDetector, spec, device: torch.device | str = "cpu",
+                 settings: InferenceSettings | None = None):
+        self.device = torch.device(device)
+        self.model = model.to(self.device).eval()
+        self.spec = spec
+        self.settings = settings or InferenceSettings()
+
+    @property
+    def config(self):
+        return self.model.config
+
+    def __repr__(self) -> str:
+        return f"Detector({self.config.display_name!r}, mode={self.config.default_mode.value})"
+
+    def detect_detections(self, points, T: int = 15, mode: str | None = None, spec=None
+                          ) -> Detections:
+        """Like :meth:`detect`, returning numpy :class:`~detector.inference.Detections`."""
+        from detector.gridmap import build_gridmap
+
+        spec = spec or self.spec
+        mode = self.config.default_mode if mode is None else MCMode.parse(mode)
+        if isinstance(T, bool) or not isinstance(T, (int, np.integer)) or T < 1:
+            raise ValueError(f"T must be an integer >= 1, got {T!r}")
+        pts = check_points(points)
+        if pts.shape[0] == 0:
+            return Detections.empty()
+        if len(spec.channels) != self.model.in_channels:
+            raise ValueError(f"spec has {len(spec.channels)} layers, the model "
+                             f"expects {self.model.in_channels}")
+        grid = torch.from_numpy(np.ascontiguousarray(build_gridmap(pts, spec)))[None]
+        geo = GridGeometry(float(spec.x_range[0]), float(spec.y_range[0]),
+                           float(spec.cell_size))
+        return run_inference(self.model, grid.to(self.device), geo, int(T), mode,
+                             self.settings)
+
+    def detect(self, points, T: int = 15, mode: str | None = None, spec=None):
+        """Detect objects in one lidar scan.
+
+        Parameters
+        ----------
+        points : (N, 4) ``[x, y, z, intensity]``, sensor frame [m]. An empty scan gives
+            an empty result.
+        T : MC passes (ignored for configurations without dropout and for
+            ``mode='deterministic'``).
+        mode : 'full_passes', 'batched_head', 'anchorwise' or 'deterministic'; None
+            takes the configuration's default.
+        spec : grid map spec to run on (default: the training spec), e.g.
+            ``GridSpec.surround()`` for 360 degrees.
+
+        Returns
+        -------
+        uncertain_objects.UncertainBoxes : sensor-frame means
+        ``[x, y, log l, log w, sin 2phi, cos 2phi]``, full covariances (epistemic plus
+        aleatoric, the model's own, uncalibrated), scores, labels, class probabilities
+        (car, pedestrian, cyclist, background) and per-part variances.
+        """
+        return self.detect_detections(points, T, mode, spec).to_uncertain_boxes()
+
+
+def load_detector(model: str | Path | None = None, *, checkpoint: str | Path | None = None,
+                  device: str = "auto") -> Detector:
+    """Load a detector.
+
+    Parameters
+    ----------
+    model : None (the bundled default, ``l1_dropout``), a registry key (its bundled
+        weights, e.g. ``anch_dropout`` runs ``dropout_head``'s weights), or a
+        checkpoint path.
+    checkpoint : with a registry key, a checkpoint to use instead of bundled weights;
+        it must hold that configuration or one with the same architecture.
+    device : 'auto', 'cpu' or 'cuda'.
+    """
+    from detector.gridmap import GridSpec
+
+    dev = resolve_device(device)
+    name = DEFAULT_MODEL if model is None else model
+    config = None
+    if isinstance(name, str) and name in REGISTRY:
+        config = get_config(name)
+        path = Path(checkpoint) if checkpoint is not None else WEIGHTS_DIR / f"{config.weights}.pt"
+        if checkpoint is None and not path.is_file():
+            raise FileNotFoundError(f"no bundled weights for {config.key!r} ({path}); train "
+                                    f"them with 'uncertain-objects train' or pass checkpoint=")
+    else:
+        path = Path(name)
+        if not path.suffix and not path.exists():
+            raise ValueError(f"model must be a configuration ({', '.join(REGISTRY)}) or a "
+                             f"checkpoint path; got {name!r}")
+    data = read_checkpoint(path)
+    net = model_from_checkpoint(data, config.key if config else None)
+    return Detector(net, GridSpec.from_dict(data["gridspec"]), dev)

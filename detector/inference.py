@@ -1,0 +1,392 @@
+"""MC inference: T stochastic passes -> predictive mean, covariance, class probabilities.
+
+Schemes (the paper's three, plus one deterministic pass):
+
+- ``deterministic``: dropout off, one pass (T ignored).
+- ``full_passes`` (Conv. Dropout): the grid map through the whole network T times;
+  per-pass post-processing (score threshold, rotated NMS), passes matched by BEV IoU.
+- ``batched_head`` (Dropout Head): the extractor's feature map copied T times and the
+  rest run as one batch; post-processed and matched as ``full_passes``. Stages without
+  active dropout give the same output on every copy, so they run once and are shared.
+- ``anchorwise`` (Anch. Dropout): moments per proposal straight after the head, before
+  NMS (matrix operations only).
+
+Moments follow the seed's Eq. 4, kept apart: with passes y_t and aleatoric covariances
+S_t, ``E = mean_t y_t``, epistemic ``mean_t (y_t - E)(y_t - E)^T`` and aleatoric
+``mean_t S_t``; their diagonals sum to ``mean_t (y_t^2 + s_t^2) - E^2``. Proposal-relative
+outputs decode affinely (``y = A t + b``), so covariances decode as ``A S A^T``. The
+parameter vector is ``[x, y, log l, log w, sin 2phi, cos 2phi]`` (sensor frame, [m]),
+canonical ``l >= w``; passes are aligned to their cluster's seed before moments so that
+an axis swap between passes cannot inflate the heading variance.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from detector.model.anchors import CLASSES
+from detector.model.box_coding import decode, decode_jacobian
+from detector.model.configs import MCMode
+from detector.model.detector import GridGeometry, TwoStageDetector
+from detector.model.dropout import set_mc_dropout
+from detector.model.head import HeadOutput
+
+__all__ = ["Detections", "InferenceSettings", "predictive_moments", "swap_axes",
+           "canonicalize", "align_to", "entropy", "params_to_boxes_np", "run_inference",
+           "match_passes"]
+
+_SWAP = np.zeros((6, 6))
+_SWAP[0, 0] = _SWAP[1, 1] = 1.0
+_SWAP[2, 3] = _SWAP[3, 2] = 1.0
+_SWAP[4, 4] = _SWAP[5, 5] = -1.0
+
+
+@dataclass
+class InferenceSettings:
+    """Post-processing settings.
+
+    score_threshold : lowest score kept; nms_iou : rotated-NMS IoU per pass;
+    match_iou : IoU that joins detections of different passes; min_pass_fraction :
+    share of the T passes a matched object must appear in; cls_samples : noise samples
+    for the Aleatoric Cls. configurations; max_detections : per frame.
+    """
+
+    score_threshold: float = 0.05
+    nms_iou: float = 0.2
+    match_iou: float = 0.3
+    min_pass_fraction: float = 0.5
+    cls_samples: int = 16
+    max_detections: int = 100
+
+
+@dataclass
+class Detections:
+    """Detections of one frame (numpy, sensor frame).
+
+    mean : (N, 6) ``[x, y, log l, log w, sin 2phi, cos 2phi]``, canonical l >= w.
+    cov_epistemic, cov_aleatoric : (N, 6, 6); ``cov`` their sum.
+    scores : (N,) max foreground class probability; labels : (N,) int (0 car,
+    1 pedestrian, 2 cyclist); class_probs : (N, 4) mean softmax (background last);
+    entropy : (N,) Shannon entropy of ``class_probs`` [nat].
+    """
+
+    mean: np.ndarray
+    cov_epistemic: np.ndarray
+    cov_aleatoric: np.ndarray
+    scores: np.ndarray
+    labels: np.ndarray
+    class_probs: np.ndarray
+
+    @property
+    def cov(self) -> np.ndarray:
+        return self.cov_epistemic + self.cov_aleatoric
+
+    @property
+    def entropy(self) -> np.ndarray:
+        return entropy(self.class_probs)
+
+    @property
+    def boxes(self) -> np.ndarray:
+        """(N, 5) ``[x, y, l, w, yaw]`` of the means."""
+        return params_to_boxes_np(self.mean)
+
+    @property
+    def label_names(self) -> list[str]:
+        return [CLASSES[int(i)] for i in self.labels]
+
+    def __len__(self) -> int:
+        return len(self.mean)
+
+    @classmethod
+    def empty(cls) -> Detections:
+        z6 = np.zeros((0, 6))
+        return cls(z6, np.zeros((0, 6, 6)), np.zeros((0, 6, 6)), np.zeros(0),
+                   np.zeros(0, np.int64), np.zeros((0, 4)))
+
+    def select(self, idx) -> Detections:
+        return Detections(self.mean[idx], self.cov_epistemic[idx], self.cov_aleatoric[idx],
+                          self.scores[idx], self.labels[idx], self.class_probs[idx])
+
+    def to_uncertain_boxes(self):
+        """The hand-over object, :class:`uncertain_objects.UncertainBoxes`."""
+        from uncertain_objects import UncertainBoxes
+
+        return UncertainBoxes(self.mean, cov=self.cov, labels=self.label_names,
+                              scores=self.scores, class_probs=self.class_probs,
+                              var_epistemic=np.diagonal(self.cov_epistemic, 0, 1, 2).copy(),
+                              var_aleatoric=np.diagonal(self.cov_aleatoric, 0, 1, 2).copy())
+
+
+# -- pure numpy pieces ------------------------------------------------------------------
+def entropy(probs: np.ndarray) -> np.ndarray:
+    """Shannon entropy [nat] over the last axis: ``-sum p log p`` (0 log 0 = 0)."""
+    p = np.asarray(probs, dtype=np.float64)
+    return -np.sum(np.where(p > 0, p * np.log(np.where(p > 0, p, 1.0)), 0.0), axis=-1)
+
+
+def predictive_moments(samples: np.ndarray, aleatoric: np.ndarray | None = None
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eq. 4 with full covariances.
+
+    Parameters
+    ----------
+    samples : (T, N, D) pass outputs y_t.
+    aleatoric : (T, N, D, D) per-pass aleatoric covariances, or (T, N, D) variances,
+        or None (zero).
+
+    Returns
+    -------
+    mean (N, D), epistemic covariance (N, D, D) (1/T normalised), aleatoric (N, D, D).
+    """
+    y = np.asarray(samples, dtype=np.float64)
+    if y.ndim != 3 or y.shape[0] < 1:
+        raise ValueError(f"samples must have shape (T>=1, N, D), got {y.shape}")
+    mean = y.mean(0)
+    r = y - mean
+    epi = np.einsum("tni,tnj->nij", r, r) / y.shape[0]
+    if aleatoric is None:
+        ale = np.zeros_like(epi)
+    else:
+        a = np.asarray(aleatoric, dtype=np.float64)
+        if a.shape == y.shape:
+            a = a[..., None] * np.eye(y.shape[-1])
+        if a.shape != y.shape + (y.shape[-1],):
+            raise ValueError(f"aleatoric must have shape {y.shape} or "
+                             f"{y.shape + (y.shape[-1],)}, got {a.shape}")
+        ale = a.mean(0)
+    return mean, epi, ale
+
+
+def swap_axes(y: np.ndarray) -> np.ndarray:
+    """The same footprint with l and w exchanged: (log w, log l, -sin 2phi, -cos 2phi)."""
+    return np.asarray(y) @ _SWAP.T
+
+
+def canonicalize(mean: np.ndarray, *covs: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Swap axes where ``log l < log w`` in ``mean`` (N, 6), covariances (N, 6, 6) alike."""
+    flip = mean[:, 2] < mean[:, 3]
+    out_m = np.where(flip[:, None], mean @ _SWAP.T, mean)
+    out = [out_m]
+    for c in covs:
+        out.append(np.where(flip[:, None, None], _SWAP @ c @ _SWAP.T, c))
+    return tuple(out)
+
+
+def align_to(samples: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample (..., 6), the representation (as is or axis-swapped) nearer ``ref``
+    (broadcastable) in (log l, log w, sin, cos); returns (aligned, swapped mask)."""
+    s = np.asarray(samples, dtype=np.float64)
+    sw = swap_axes(s)
+    d0 = np.sum((s[..., 2:] - ref[..., 2:]) ** 2, -1)
+    d1 = np.sum((sw[..., 2:] - ref[..., 2:]) ** 2, -1)
+    flip = d1 < d0
+    return np.where(flip[..., None], sw, s), flip
+
+
+def params_to_boxes_np(y: np.ndarray) -> np.ndarray:
+    """(N, 6) parameter vectors -> (N, 5) ``[x, y, l, w, yaw]``, yaw in (-pi/2, pi/2]."""
+    y = np.asarray(y, dtype=np.float64).reshape(-1, 6)
+    return np.stack([y[:, 0], y[:, 1], np.exp(y[:, 2]), np.exp(y[:, 3]),
+                     0.5 * np.arctan2(y[:, 4], y[:, 5])], 1)
+
+
+def _scores_labels(probs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return probs[..., :3].max(-1), probs[..., :3].argmax(-1)
+
+
+def match_passes(boxes: list[np.ndarray], scores: list[np.ndarray], iou_threshold: float
+                 ) -> list[np.ndarray]:
+    """Cluster detections of T passes: greedy by score, each cluster takes at most one
+    detection per pass (its best IoU >= threshold with the seed).
+
+    Returns a list of clusters, each an (n, 2) int array of (pass, index) pairs with
+    the seed first.
+    """
+    from detector.bev_iou import bev_iou
+
+    owner = np.concatenate([np.full(len(b), t) for t, b in enumerate(boxes)]).astype(int)
+    local = np.concatenate([np.arange(len(b)) for b in boxes]).astype(int)
+    if owner.size == 0:
+        return []
+    allb = np.concatenate(boxes, 0)
+    alls = np.concatenate(scores, 0)
+    iou = bev_iou(allb, allb)
+    free = np.ones(len(allb), bool)
+    clusters = []
+    for seed in np.argsort(-alls, kind="stable"):
+        if not free[seed]:
+            continue
+        free[seed] = False
+        cand = np.where(free & (owner != owner[seed]) & (iou[seed] >= iou_threshold))[0]
+        members = [seed]
+        if cand.size:
+            order = cand[np.argsort(-iou[seed, cand], kind="stable")]
+            _, first = np.unique(owner[order], return_index=True)
+            chosen = order[first]
+            members.extend(chosen.tolist())
+            free[chosen] = False
+        m = np.asarray(members)
+        clusters.append(np.stack([owner[m], local[m]], 1))
+    return clusters
+
+
+# -- torch side ---------------------------------------------------------------------------
+@dataclass
+class _Passes:
+    """Per-RoI outputs of T passes over (shared or per-pass) proposals, numpy float64.
+
+    y : (T, R, 6) decoded; ale : (T, R, 6, 6); probs : (T, R, 4)."""
+
+    y: np.ndarray
+    ale: np.ndarray
+    probs: np.ndarray
+
+
+def _class_probs(out: HeadOutput, samples: int) -> torch.Tensor:
+    if out.cls_logvar is None:
+        return torch.softmax(out.cls_logits, -1)
+    gen = torch.Generator().manual_seed(0)
+    std = torch.exp(0.5 * out.cls_logvar.clamp(-10, 10))
+    eps = torch.randn((samples, *out.cls_logits.shape), generator=gen).to(std.device)
+    return torch.softmax(out.cls_logits[None] + std[None] * eps, -1).mean(0)
+
+
+def _decode_passes(out: HeadOutput, rois: torch.Tensor, samples: int) -> _Passes:
+    """Decode head outputs (T, R, .) relative to rois (R, 5)."""
+    y = decode(out.reg, rois).double().cpu().numpy()
+    if out.reg_logvar is None:
+        ale = np.zeros(y.shape + (6,))
+    else:
+        a = decode_jacobian(rois).double().cpu().numpy()  # (R, 6, 6)
+        var = torch.exp(out.reg_logvar.clamp(-10, 10)).double().cpu().numpy()  # (T, R, 6)
+        ale = np.einsum("rij,trj,rkj->trik", a, var, a)
+    return _Passes(y, ale, _class_probs(out, samples).double().cpu().numpy())
+
+
+def _nms(y: np.ndarray, scores: np.ndarray, st: InferenceSettings) -> np.ndarray:
+    from detector.bev_iou import rotated_nms
+
+    keep = np.where(scores >= st.score_threshold)[0]
+    if keep.size == 0:
+        return keep
+    k = rotated_nms(params_to_boxes_np(y[keep]), scores[keep], st.nms_iou)
+    return keep[k][: st.max_detections]
+
+
+def _anchorwise(p: _Passes, st: InferenceSettings) -> Detections:
+    mean, epi, ale = predictive_moments(p.y, p.ale)
+    mean, epi, ale = canonicalize(mean, epi, ale)
+    probs = p.probs.mean(0)
+    scores, labels = _scores_labels(probs)
+    keep = _nms(mean, scores, st)
+    return Detections(mean, epi, ale, scores, labels, probs).select(keep)
+
+
+def _postprocess_passes(passes: list[_Passes], st: InferenceSettings) -> Detections:
+    t_count = len(passes)
+    per_y, per_ale, per_probs, per_boxes, per_scores = [], [], [], [], []
+    for p in passes:  # each p has T=1
+        y, ale, probs = p.y[0], p.ale[0], p.probs[0]
+        scores, _ = _scores_labels(probs)
+        keep = _nms(y, scores, st)
+        y, ale = canonicalize(y[keep], ale[keep])
+        per_y.append(y)
+        per_ale.append(ale)
+        per_probs.append(probs[keep])
+        per_boxes.append(params_to_boxes_np(y))
+        per_scores.append(scores[keep])
+    clusters = match_passes(per_boxes, per_scores, st.match_iou)
+    need = max(1, math.ceil(st.min_pass_fraction * t_count))
+    out = []
+    bg = np.array([0.0, 0.0, 0.0, 1.0])
+    for c in clusters:
+        if len(c) < need:
+            continue
+        ys = np.stack([per_y[t][i] for t, i in c])
+        ales = np.stack([per_ale[t][i] for t, i in c])
+        ys, flip = align_to(ys, ys[0])
+        ales = np.where(flip[:, None, None], _SWAP @ ales @ _SWAP.T, ales)
+        mean, epi, ale = predictive_moments(ys[:, None], ales[:, None])
+        probs = (np.sum([per_probs[t][i] for t, i in c], 0) + (t_count - len(c)) * bg) / t_count
+        out.append((mean[0], epi[0], ale[0], probs))
+    if not out:
+        return Detections.empty()
+    mean = np.stack([o[0] for o in out])
+    epi, ale = np.stack([o[1] for o in out]), np.stack([o[2] for o in out])
+    mean, epi, ale = canonicalize(mean, epi, ale)
+    probs = np.stack([o[3] for o in out])
+    scores, labels = _scores_labels(probs)
+    det = Detections(mean, epi, ale, scores, labels, probs)
+    keep = np.where(scores >= st.score_threshold)[0]
+    return det.select(keep[np.argsort(-scores[keep], kind="stable")][: st.max_detections])
+
+
+@torch.no_grad()
+def run_inference(model: TwoStageDetector, grid: torch.Tensor, geo: GridGeometry, T: int,
+                  mode: MCMode | str, settings: InferenceSettings | None = None
+                  ) -> Detections:
+    """Detect objects in one grid map (1, C, H, W) with scheme ``mode`` and T passes.
+
+    T is ignored (one pass) for ``deterministic`` and for configurations without
+    dropout. Returns :class:`Detections` in the grid's sensor frame.
+    """
+    st = settings or InferenceSettings()
+    mode = MCMode.parse(mode)
+    if isinstance(T, bool) or not isinstance(T, (int, np.integer)) or T < 1:
+        raise ValueError(f"T must be an integer >= 1, got {T!r}")
+    if grid.ndim != 4 or grid.shape[0] != 1:
+        raise ValueError(f"grid must have shape (1, C, H, W), got {tuple(grid.shape)}")
+    model.eval()
+    stochastic = model.config.has_dropout and mode is not MCMode.DETERMINISTIC
+    T = int(T) if stochastic else 1
+    set_mc_dropout(model, stochastic)
+    try:
+        if mode is MCMode.FULL_PASSES or not stochastic:
+            passes = []
+            for _ in range(T):
+                props, out = model(grid, geo)
+                passes.append(_decode_passes(_unsqueeze(out), props[0], st.cls_samples))
+            if not stochastic and mode is not MCMode.FULL_PASSES:
+                return _anchorwise(passes[0], st)
+            return _postprocess_passes(passes, st)
+        return _batched(model, grid, geo, T, mode, st)
+    finally:
+        set_mc_dropout(model, False)
+
+
+def _unsqueeze(out: HeadOutput) -> HeadOutput:
+    def f(x):
+        return None if x is None else x[None]
+    return HeadOutput(f(out.cls_logits), f(out.reg), f(out.reg_logvar), f(out.cls_logvar))
+
+
+def _batched(model: TwoStageDetector, grid: torch.Tensor, geo: GridGeometry, T: int,
+             mode: MCMode, st: InferenceSettings) -> Detections:
+    sites = model.config.dropout_sites
+    feats = model.backbone(grid)
+    anchors = model.anchors(feats.shape[2], feats.shape[3], geo)
+    if "rpn" in sites and mode is MCMode.BATCHED_HEAD:
+        rpn = model.rpn(feats.expand(T, -1, -1, -1))
+        props = [p[0] for p in model.propose(rpn, anchors, model.num_rois, model.pre_nms)]
+        passes = []
+        for t in range(T):
+            out = model.head(model.pool_rois(feats, [props[t]], geo))
+            passes.append(_decode_passes(_unsqueeze(out), props[t], st.cls_samples))
+        return _postprocess_passes(passes, st)
+    rpn = model.rpn(feats)
+    rois = model.propose(rpn, anchors, model.num_rois, model.pre_nms)[0][0]
+    pooled = model.pool_rois(feats, [rois], geo)
+    r = pooled.shape[0]
+    if "roi_conv" in sites:
+        flat = model.head.features(pooled.repeat(T, 1, 1, 1)).view(T, r, -1)
+    else:
+        flat = model.head.features(pooled)[None].expand(T, -1, -1)
+    p = _decode_passes(model.head.fully_connected(flat), rois, st.cls_samples)
+    if mode is MCMode.ANCHORWISE:
+        return _anchorwise(p, st)
+    return _postprocess_passes([_Passes(p.y[t:t + 1], p.ale[t:t + 1], p.probs[t:t + 1])
+                                for t in range(T)], st)

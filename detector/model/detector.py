@@ -1,0 +1,157 @@
+"""The two-stage detector: backbone -> RPN -> rotated RoI pooling -> head.
+
+Stages are explicit methods so that the MC schemes of :mod:`detector.inference` can
+recompute only what dropout makes random. Grid maps are (B, C, H, W) with H along the
+sensor x axis and W along y; ``GridGeometry`` says where the grid lies.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from detector.model.anchors import aligned_iou, make_anchors, nearest_bev
+from detector.model.backbone import FEATURE_STRIDE, Backbone
+from detector.model.box_coding import decode, params_to_boxes
+from detector.model.configs import DetectorConfig, get_config
+from detector.model.head import Head, HeadOutput
+from detector.model.roi_pool import rotated_roi_pool
+from detector.model.rpn import RPN, RPNOutput
+
+__all__ = ["TwoStageDetector", "GridGeometry", "GridBatch", "nms_aligned"]
+
+
+@dataclass(frozen=True)
+class GridGeometry:
+    """Placement of a grid map: corner (x0, y0) [m] (sensor frame) and cell size [m]."""
+
+    x0: float
+    y0: float
+    cell: float
+
+    @property
+    def step(self) -> float:
+        """Feature cell size [m]."""
+        return self.cell * FEATURE_STRIDE
+
+
+@dataclass
+class GridBatch:
+    """A training batch.
+
+    grid : (B, C, H, W) float32 grid maps.
+    boxes : B tensors (G_b, 5) ``[x, y, l, w, yaw]`` in the grid's frame.
+    labels : B tensors (G_b,) long class indices (0 car, 1 pedestrian, 2 cyclist).
+    geometry : where the grid lies.
+    """
+
+    grid: torch.Tensor
+    boxes: list[torch.Tensor]
+    labels: list[torch.Tensor]
+    geometry: GridGeometry
+
+
+def nms_aligned(boxes: torch.Tensor, scores: torch.Tensor, iou_threshold: float,
+                max_out: int) -> torch.Tensor:
+    """Greedy NMS on nearest-bev axis-aligned boxes (K, 5) -> kept indices (by score)."""
+    if boxes.shape[0] == 0:
+        return torch.zeros(0, dtype=torch.long, device=boxes.device)
+    order = torch.argsort(scores, descending=True)
+    nb = nearest_bev(boxes[order])
+    over = (aligned_iou(nb, nb) > iou_threshold).cpu().numpy()
+    suppressed = np.zeros(len(order), bool)
+    keep = []
+    for i in range(len(order)):
+        if suppressed[i]:
+            continue
+        keep.append(i)
+        if len(keep) >= max_out:
+            break
+        suppressed |= over[i]
+    return order[torch.as_tensor(keep, dtype=torch.long, device=order.device)]
+
+
+class TwoStageDetector(nn.Module):
+    """The detector of one configuration.
+
+    Parameters
+    ----------
+    config : registry key or :class:`DetectorConfig`.
+    in_channels : grid map layers C.
+    width : backbone output channels (= pooled RoI channels).
+    pool : RoI pooling size S.
+    num_rois : proposals kept after the RPN's NMS at inference.
+    """
+
+    def __init__(self, config: str | DetectorConfig, in_channels: int, width: int = 64,
+                 pool: int = 7, num_rois: int = 100, pre_nms: int = 400,
+                 rpn_nms_iou: float = 0.6):
+        super().__init__()
+        cfg = get_config(config)
+        self.config = cfg
+        if in_channels < 1:
+            raise ValueError(f"in_channels must be >= 1, got {in_channels}")
+        p = cfg.p_drop
+        sites = cfg.dropout_sites
+        self.backbone = Backbone(in_channels, width, p if "backbone" in sites else 0.0)
+        self.rpn = RPN(self.backbone.out_channels, p if "rpn" in sites else 0.0,
+                       cls_noise=cfg.cls_noise_rpn)
+        self.head = Head(self.backbone.out_channels, pool,
+                         p_conv=p if "roi_conv" in sites else 0.0,
+                         p_input=p if "head_input" in sites else 0.0,
+                         p_fc=p if "fc" in sites else 0.0,
+                         reg_var=cfg.aleatoric_regression, cls_noise=cfg.cls_noise_head)
+        self.in_channels, self.width, self.pool = in_channels, width, pool
+        self.num_rois, self.pre_nms, self.rpn_nms_iou = num_rois, pre_nms, rpn_nms_iou
+        self._anchor_cache: dict = {}
+
+    def hparams(self) -> dict:
+        """Constructor arguments other than the configuration (stored in checkpoints)."""
+        return {"in_channels": self.in_channels, "width": self.width, "pool": self.pool,
+                "num_rois": self.num_rois, "pre_nms": self.pre_nms,
+                "rpn_nms_iou": self.rpn_nms_iou}
+
+    # -- stages --------------------------------------------------------------------
+    def anchors(self, hf: int, wf: int, geo: GridGeometry) -> torch.Tensor:
+        """Anchors (Hf * Wf * A, 5) of a feature map, cached by shape and geometry."""
+        key = (hf, wf, geo)
+        if key not in self._anchor_cache:
+            if len(self._anchor_cache) > 8:
+                self._anchor_cache.clear()
+            self._anchor_cache[key] = make_anchors(hf, wf, geo.x0, geo.y0, geo.step)
+        return self._anchor_cache[key]
+
+    def propose(self, rpn: RPNOutput, anchors: torch.Tensor, num: int, pre_nms: int
+                ) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """Top proposals per frame: list of (boxes (R, 5) canonical, objectness (R,))."""
+        out = []
+        with torch.no_grad():
+            for b in range(rpn.obj_logits.shape[0]):
+                logits = rpn.obj_logits[b]
+                top = torch.topk(logits, min(pre_nms, logits.numel())).indices
+                boxes = params_to_boxes(decode(rpn.reg[b, top], anchors[top]))
+                score = torch.sigmoid(logits[top])
+                ok = torch.isfinite(boxes).all(1) & (boxes[:, 2] > 1e-2) & (boxes[:, 3] > 1e-2)
+                boxes, score = boxes[ok], score[ok]
+                keep = nms_aligned(boxes, score, self.rpn_nms_iou, num)
+                out.append((boxes[keep], score[keep]))
+        return out
+
+    def pool_rois(self, features: torch.Tensor, rois: list[torch.Tensor], geo: GridGeometry
+                  ) -> torch.Tensor:
+        """Rotated RoI pooling over a batch: -> (sum R_b, F, S, S)."""
+        pooled = [rotated_roi_pool(features[b], r, geo.x0, geo.y0, geo.step, self.pool)
+                  for b, r in enumerate(rois)]
+        return torch.cat(pooled, 0)
+
+    def forward(self, grid: torch.Tensor, geo: GridGeometry
+                ) -> tuple[list[torch.Tensor], HeadOutput]:
+        """One pass at inference: proposals per frame and head outputs for all RoIs."""
+        feats = self.backbone(grid)
+        rpn = self.rpn(feats)
+        anchors = self.anchors(feats.shape[2], feats.shape[3], geo)
+        props = [p[0] for p in self.propose(rpn, anchors, self.num_rois, self.pre_nms)]
+        return props, self.head(self.pool_rois(feats, props, geo))

@@ -1,0 +1,109 @@
+"""The training objective: RPN and head losses of one batch for any configuration.
+
+RPN: focal loss on objectness (MC-integrated over learned logit noise for Aleatoric
+Cls. + RPN Cls.), smooth-L1 on anchor-relative regression of positive anchors.
+Head: softmax cross-entropy (MC-integrated for the Aleatoric Cls. configurations) on
+sampled RoIs, and on foreground RoIs smooth-L1, Kendall's Gaussian NLL (Aleatoric L2)
+or the Laplace NLL (Aleatoric L1, L1 & Dropout) of the proposal-relative regression.
+Ground-truth boxes join the proposals during training.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch.nn import functional as F
+
+from detector.model.anchors import anchor_classes
+from detector.model.configs import Likelihood
+from detector.model.detector import GridBatch, TwoStageDetector
+from detector.model.losses import (
+    gaussian_nll,
+    laplace_nll,
+    mc_sigmoid_focal,
+    mc_softmax_ce,
+    sigmoid_focal_loss,
+    smooth_l1,
+)
+from detector.targets import assign_anchors, assign_rois, sample_rois
+
+__all__ = ["LossTerms", "compute_losses"]
+
+
+@dataclass
+class LossTerms:
+    """Scalar loss tensors of one batch; ``total`` is what is minimised."""
+
+    rpn_cls: torch.Tensor
+    rpn_reg: torch.Tensor
+    head_cls: torch.Tensor
+    head_reg: torch.Tensor
+
+    @property
+    def total(self) -> torch.Tensor:
+        return self.rpn_cls + 2.0 * self.rpn_reg + self.head_cls + self.head_reg
+
+    def as_floats(self) -> dict[str, float]:
+        return {"loss": float(self.total.detach()), "rpn_cls": float(self.rpn_cls.detach()),
+                "rpn_reg": float(self.rpn_reg.detach()), "head_cls": float(self.head_cls.detach()),
+                "head_reg": float(self.head_reg.detach())}
+
+
+def compute_losses(model: TwoStageDetector, batch: GridBatch, num_rois: int = 128,
+                   pre_nms: int = 1000, generator: torch.Generator | None = None
+                   ) -> LossTerms:
+    """Forward a batch in training mode and return its loss terms."""
+    cfg = model.config
+    geo = batch.geometry
+    feats = model.backbone(batch.grid)
+    rpn = model.rpn(feats)
+    anchors = model.anchors(feats.shape[2], feats.shape[3], geo)
+    acls = anchor_classes().repeat(feats.shape[2] * feats.shape[3])
+    nb = batch.grid.shape[0]
+
+    cls_terms, reg_terms, n_pos = [], [], 0
+    for b in range(nb):
+        labels, reg_t = assign_anchors(anchors, acls, batch.boxes[b], batch.labels[b])
+        valid = labels >= 0
+        if cfg.cls_noise_rpn:
+            fl = mc_sigmoid_focal(rpn.obj_logits[b][valid], rpn.obj_logvar[b][valid],
+                                  labels[valid], generator=generator)
+        else:
+            fl = sigmoid_focal_loss(rpn.obj_logits[b][valid], labels[valid])
+        pos = labels == 1
+        cls_terms.append(fl.sum())
+        reg_terms.append(smooth_l1(rpn.reg[b][pos] - reg_t[pos]).sum())
+        n_pos += int(pos.sum())
+    norm = max(n_pos, 1)
+    rpn_cls = torch.stack(cls_terms).sum() / norm
+    rpn_reg = torch.stack(reg_terms).sum() / norm
+
+    props = model.propose(rpn, anchors, num_rois, pre_nms)
+    rois, cls_t, reg_t = [], [], []
+    for b in range(nb):
+        r = torch.cat([props[b][0], batch.boxes[b]], 0)
+        c, t = assign_rois(r, batch.boxes[b], batch.labels[b])
+        keep = sample_rois(c, generator)
+        rois.append(r[keep])
+        cls_t.append(c[keep])
+        reg_t.append(t[keep])
+    out = model.head(model.pool_rois(feats, rois, geo))
+    cls_t, reg_t = torch.cat(cls_t), torch.cat(reg_t)
+    if cfg.cls_noise_head:
+        head_cls = mc_softmax_ce(out.cls_logits, out.cls_logvar, cls_t,
+                                 generator=generator).mean()
+    else:
+        head_cls = F.cross_entropy(out.cls_logits, cls_t)
+    fg = cls_t < 3
+    if fg.any():
+        res = out.reg[fg] - reg_t[fg]
+        if cfg.likelihood is Likelihood.GAUSSIAN:
+            head_reg = gaussian_nll(res, out.reg_logvar[fg]).sum(1).mean()
+        elif cfg.likelihood is Likelihood.LAPLACE:
+            head_reg = laplace_nll(res, out.reg_logvar[fg]).sum(1).mean()
+        else:
+            head_reg = smooth_l1(res).sum(1).mean()
+    else:
+        head_reg = out.reg.sum() * 0.0
+    return LossTerms(rpn_cls, rpn_reg, head_cls, head_reg)
