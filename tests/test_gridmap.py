@@ -113,8 +113,9 @@ def test_occlusion_behind_wall_by_hand():
         i, j, _ = spec.world_to_cell([[x, 0.08]])
         r = np.hypot(*c[i[0], j[0]])
         assert np.isclose(occ[i[0], j[0]], 1.73 - 0.023 * r, atol=0.01), x
-    i, j, _ = spec.world_to_cell([[5.0, 0.08], [20.0, 5.0], [9.9, 0.0]])
-    assert np.all(occ[i, j] == 0)  # in front of the wall, beside its shadow, same range bin
+    # in front of the wall, beside its shadow, and the wall's own cells (same range bin)
+    i, j, _ = spec.world_to_cell([[5.0, 0.08], [20.0, 5.0], [9.9, 0.0], [10.0, 0.08]])
+    assert m[0, i[3], j[3]] > 0 and np.all(occ[i, j] == 0)
     # a wall taller than the sensor hides everything behind it up to z_max
     tall = build_gridmap(_wall(top=2.5), spec)
     i, j, _ = spec.world_to_cell([[30.0, 0.08], [50.0, 0.08]])
