@@ -1,0 +1,101 @@
+"""Boolean collision through the FCL adapter, checked against shapely; polygon validation."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import shapely
+
+from uncertain_objects import collides
+from uncertain_objects.geometry import as_polygon, convex_hull_points
+
+GOLDEN = json.loads((Path(__file__).parent / "data" / "golden_distances.json").read_text())
+
+
+def random_convex(rng: np.random.Generator, max_vertices: int = 12) -> np.ndarray:
+    k = int(rng.integers(3, max_vertices + 1))
+    centre = rng.uniform(-4.0, 4.0, 2)
+    axes = rng.uniform(0.1, 2.5, 2)
+    return convex_hull_points(centre + rng.standard_normal((k, 2)) * axes)
+
+
+def test_collides_agrees_with_shapely_on_random_pairs():
+    rng = np.random.default_rng(21)
+    n_hit = 0
+    for _ in range(1500):
+        a, b = random_convex(rng), random_convex(rng)
+        ref = shapely.Polygon(a).intersects(shapely.Polygon(b))
+        assert collides(a, b) == ref
+        n_hit += ref
+    assert 300 < n_hit < 1200  # both outcomes well represented
+
+
+def test_collides_agrees_with_shapely_for_many_vertices():
+    """Hulls with > 32 vertices take FCL's neighbour-walking support path."""
+    rng = np.random.default_rng(22)
+    theta = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+    for _ in range(200):
+        centre = rng.uniform(-3, 3, 2)
+        a = centre + np.column_stack([2.0 * np.cos(theta), 0.8 * np.sin(theta)])
+        b = random_convex(rng, max_vertices=40)
+        assert collides(a, b) == shapely.Polygon(a).intersects(shapely.Polygon(b))
+
+
+@pytest.mark.parametrize("case", GOLDEN["cases"], ids=lambda c: c["name"])
+def test_golden_collides(case):
+    # Touching polygons count as colliding, as in shapely's intersects.
+    assert collides(case["a"], case["b"]) == case["collides"]
+    assert collides(case["b"], case["a"]) == case["collides"]
+
+
+def test_collides_near_contact():
+    sq = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+    assert collides(sq, sq + [0.0, 1.0 - 1e-9])
+    assert collides(sq, sq + [0.0, 1.0])
+    assert not collides(sq, sq + [0.0, 1.001])
+    assert not collides(sq, sq + [1.01, 1.01])
+
+
+def test_collides_accepts_shapely_and_hull_like():
+    class HullLike:
+        vertices = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]])
+
+    assert collides(HullLike(), shapely.box(1.0, 1.0, 3.0, 3.0))
+    assert not collides(HullLike(), shapely.box(2.5, 2.5, 3.0, 3.0))
+
+
+DEGENERATE = {
+    "collinear": [[0, 0], [1, 1], [2, 2]],
+    "two_points": [[0, 0], [1, 0]],
+    "one_point_repeated": [[1, 1], [1, 1], [1, 1], [1, 1]],
+    "nan": [[0, 0], [1, 0], [np.nan, 1]],
+    "inf": [[0, 0], [np.inf, 0], [1, 1]],
+    "zero_area_box": [[0, 0], [2, 0], [2, 0], [0, 0]],
+    "wrong_shape": [[0, 0, 0], [1, 0, 0], [1, 1, 0]],
+    "non_convex": [[0, 0], [2, 0], [1, 0.5], [2, 2], [0, 2]],
+    "star": [[np.cos(t), np.sin(t)] for t in np.arange(5) * 4 * np.pi / 5],
+    "empty_shapely": shapely.Polygon(),
+    "line_shapely": shapely.LineString([(0, 0), (1, 1)]),
+    "not_numeric": "ego",
+}
+
+
+@pytest.mark.parametrize("kind", list(DEGENERATE))
+def test_degenerate_polygon_raises_naming_it(kind):
+    good = [[0, 0], [1, 0], [1, 1], [0, 1]]
+    with pytest.raises(ValueError, match=r"\bb\b"):
+        collides(good, DEGENERATE[kind])
+    with pytest.raises(ValueError, match="ego"):
+        as_polygon(DEGENERATE[kind], "ego")
+
+
+def test_as_polygon_normalises():
+    cw = [[0, 0], [0, 1], [0.5, 1], [1, 1], [1, 0], [1, 0], [0, 0]]
+    v = as_polygon(cw)
+    # Counter-clockwise, without repeated or collinear vertices (up to the starting one).
+    start = int(np.flatnonzero((v == [0, 0]).all(axis=1))[0])
+    assert np.roll(v, -start, axis=0).tolist() == [[0, 0], [1, 0], [1, 1], [0, 1]]
+    assert v.dtype == np.float64

@@ -1,0 +1,281 @@
+"""Convex polygon normalisation, exact 2-D signed distance and batched intersection tests.
+
+Every polygon the library checks goes through :func:`as_polygon` first: a ``Hull``
+(anything with a ``.vertices`` attribute), a shapely ``Polygon`` or a ``(K, 2)`` array of
+vertices becomes a ``(K, 2)`` float64 array of the vertices of a convex polygon in
+counter-clockwise order, without repeated or collinear vertices. Coordinates are in
+metres in whatever 2-D frame the caller uses (the sensor frame in this library).
+
+The signed distance is computed here, not taken from python-fcl: for two convex
+polygons it is the exact Euclidean distance when they are apart and minus the
+penetration depth (the length of the minimum translation that separates them) when
+they overlap. Both follow from the edge normals of the two polygons (the separating
+axis theorem): in 2-D the Minkowski difference of two convex polygons has only their
+edge normals as face normals, so the smallest overlap over those axes is the exact
+penetration depth.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# Relative tolerance for collinearity and convexity tests, scaled by the polygon size.
+_REL_TOL = 1e-9
+
+
+def _describe(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 120 else text[:117] + "..."
+
+
+def _to_vertex_array(obj: object, name: str) -> np.ndarray:
+    """Raw vertices of a shapely Polygon or array-like, before any checks."""
+    geom_type = getattr(obj, "geom_type", None)
+    if geom_type is not None:
+        if geom_type != "Polygon":
+            raise ValueError(f"{name} must be a convex Polygon, got a shapely {geom_type}")
+        if obj.is_empty:
+            raise ValueError(f"{name} is an empty polygon: {_describe(obj)}")
+        if len(obj.interiors) > 0:
+            raise ValueError(f"{name} must be a convex polygon without holes, got {obj.wkt}")
+        coords = np.asarray(obj.exterior.coords, dtype=np.float64)[:, :2]
+        return coords[:-1] if len(coords) > 1 else coords
+    try:
+        return np.asarray(obj, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"{name} must be a Hull, a shapely Polygon or (K, 2) vertices, got {_describe(obj)}"
+        ) from None
+
+
+def as_polygon(obj: object, name: str = "polygon") -> np.ndarray:
+    """Validate and normalise a convex polygon.
+
+    Parameters
+    ----------
+    obj : Hull, shapely.Polygon or array_like, shape (K, 2)
+        The polygon [m]. Vertices may be in either orientation and may repeat the first
+        vertex at the end; repeated and collinear vertices are dropped. A ``Hull``'s
+        vertices are counter-clockwise and convex by its contract and are only checked
+        for shape and finiteness.
+    name : str
+        Name used in error messages (for example ``"ego"``).
+
+    Returns
+    -------
+    numpy.ndarray, shape (K, 2)
+        Vertices of the convex polygon, counter-clockwise, float64, K >= 3.
+
+    Raises
+    ------
+    ValueError
+        If the input has the wrong shape, holds NaN or inf, has fewer than three distinct
+        points, is collinear or of zero area, or is not convex in the order given.
+
+    Examples
+    --------
+    >>> as_polygon([[0, 0], [0, 1], [1, 1], [1, 0]]).tolist()  # clockwise in, CCW out
+    [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
+    """
+    vertices = getattr(obj, "vertices", None)
+    if vertices is not None and not callable(vertices):
+        # A Hull's vertices are CCW, convex and free of repeats by its contract.
+        v = np.asarray(vertices, dtype=np.float64)
+        if v.ndim == 2 and v.shape[1] == 2 and len(v) >= 3 and np.isfinite(v).all():
+            return v
+        raise ValueError(f"{name}.vertices must be finite with shape (K >= 3, 2), got {v!r}")
+    v = _to_vertex_array(obj, name)
+    if v.ndim != 2 or v.shape[1] != 2:
+        raise ValueError(f"{name} must have shape (K, 2), got shape {v.shape}")
+    bad = ~np.isfinite(v)
+    if bad.any():
+        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise ValueError(f"{name} must be finite, got {v[idx]!r} at index {idx}")
+    if len(v) > 1 and np.array_equal(v[0], v[-1]):
+        v = v[:-1]
+    if len(v) < 3:
+        raise ValueError(f"{name} is degenerate: a polygon needs >= 3 vertices, got {len(v)}")
+    # Drop consecutive duplicates (cyclically).
+    keep = np.any(v != np.roll(v, -1, axis=0), axis=1)
+    v = v[keep]
+    if len(v) < 3:
+        raise ValueError(f"{name} is degenerate: fewer than 3 distinct vertices in {v.tolist()}")
+    scale = float(np.max(np.abs(v - v.mean(axis=0))))
+    area2 = float(np.sum(v[:, 0] * np.roll(v[:, 1], -1) - np.roll(v[:, 0], -1) * v[:, 1]))
+    if scale == 0.0 or abs(area2) <= _REL_TOL * scale * scale:
+        raise ValueError(f"{name} is degenerate (collinear or zero area): {v.tolist()}")
+    if area2 < 0:
+        v = v[::-1]
+    # Turn at each vertex: cross(prev edge, next edge) >= 0 for a convex CCW polygon.
+    e_in = v - np.roll(v, 1, axis=0)
+    e_out = np.roll(v, -1, axis=0) - v
+    cross = e_in[:, 0] * e_out[:, 1] - e_in[:, 1] * e_out[:, 0]
+    tol = _REL_TOL * np.linalg.norm(e_in, axis=1) * np.linalg.norm(e_out, axis=1) + 1e-300
+    if np.any(cross < -tol):
+        raise ValueError(f"{name} must be a convex polygon, got vertices {v.tolist()}")
+    v = v[cross > tol]
+    # A polygon that winds more than once (a star) has only left turns but is not convex.
+    angles = np.arctan2(e_out[cross > tol, 1], e_out[cross > tol, 0])
+    turn = np.mod(np.diff(np.r_[angles, angles[0]]), 2 * np.pi).sum()
+    if turn > 2 * np.pi + 1e-6:
+        raise ValueError(f"{name} must be a simple convex polygon, got vertices {v.tolist()}")
+    return np.ascontiguousarray(v, dtype=np.float64)
+
+
+def convex_hull_points(points: np.ndarray) -> np.ndarray:
+    """Counter-clockwise convex hull of a 2-D point set (Andrew's monotone chain).
+
+    Parameters
+    ----------
+    points : array_like, shape (M, 2)
+        Points [m], any order; M >= 3 and not all collinear.
+
+    Returns
+    -------
+    numpy.ndarray, shape (K, 2)
+        Hull vertices, counter-clockwise, without collinear vertices.
+    """
+    p = np.unique(np.asarray(points, dtype=np.float64), axis=0)  # sorted by x, then y
+    if len(p) < 3:
+        raise ValueError(f"points are degenerate: fewer than 3 distinct points in {p.tolist()}")
+
+    def half(seq: np.ndarray) -> list:
+        out: list = []
+        for q in seq:
+            while len(out) >= 2:
+                o, a = out[-2], out[-1]
+                if (a[0] - o[0]) * (q[1] - o[1]) - (a[1] - o[1]) * (q[0] - o[0]) > 0:
+                    break
+                out.pop()
+            out.append(q)
+        return out
+
+    lower = half(p)
+    upper = half(p[::-1])
+    hull = np.array(lower[:-1] + upper[:-1])
+    return as_polygon(hull, "points")
+
+
+def edge_normals(v: np.ndarray) -> np.ndarray:
+    """Unit outward normals of the edges of CCW polygons.
+
+    Parameters
+    ----------
+    v : numpy.ndarray, shape (..., K, 2)
+        Counter-clockwise vertices; edge i runs from vertex i to vertex i + 1.
+
+    Returns
+    -------
+    numpy.ndarray, shape (..., K, 2)
+    """
+    e = np.roll(v, -1, axis=-2) - v
+    n = np.stack([e[..., 1], -e[..., 0]], axis=-1)
+    return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+
+def _point_segment_distance(points: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Distance from each point (M, 2) to the boundary segments of polygon v (K, 2): (M, K)."""
+    a = v
+    b = np.roll(v, -1, axis=0)
+    ab = b - a
+    ap = points[:, None, :] - a[None, :, :]
+    t = np.clip(np.einsum("mkd,kd->mk", ap, ab) / np.einsum("kd,kd->k", ab, ab), 0.0, 1.0)
+    d = ap - t[..., None] * ab[None, :, :]
+    return np.sqrt(np.einsum("mkd,mkd->mk", d, d))
+
+
+def max_separation(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest gap between two CCW convex polygons over both polygons' edge normals [m].
+
+    Positive: the polygons are apart (a lower bound of their distance). Zero: touching.
+    Negative: they overlap by minus this value along the best axis, which for convex
+    polygons is exactly the penetration depth.
+    """
+    na = edge_normals(a)
+    nb = edge_normals(b)
+    # Axes of a: gap = min over b of n.b - max over a of n.a (the edge's own offset).
+    gap_a = (na @ b.T).min(axis=1) - np.einsum("kd,kd->k", na, a)
+    gap_b = (nb @ a.T).min(axis=1) - np.einsum("kd,kd->k", nb, b)
+    return float(max(gap_a.max(), gap_b.max()))
+
+
+def signed_distance(a: object, b: object) -> float:
+    """Signed 2-D distance between two convex polygons [m].
+
+    Parameters
+    ----------
+    a, b : Hull, shapely.Polygon or array_like, shape (K, 2)
+        Convex polygons [m], same frame.
+
+    Returns
+    -------
+    float
+        The Euclidean distance when the polygons are apart, 0 when they touch, and minus
+        the penetration depth (the shortest translation that separates them) when they
+        overlap.
+
+    Examples
+    --------
+    >>> sq = [[0, 0], [1, 0], [1, 1], [0, 1]]
+    >>> signed_distance(sq, [[0, 3], [1, 3], [1, 4], [0, 4]])
+    2.0
+    >>> signed_distance(sq, [[0.75, 0], [1.75, 0], [1.75, 1], [0.75, 1]])
+    -0.25
+    """
+    pa = as_polygon(a, "a")
+    pb = as_polygon(b, "b")
+    sep = max_separation(pa, pb)
+    if sep < 0.0:
+        return sep
+    d = min(_point_segment_distance(pa, pb).min(), _point_segment_distance(pb, pa).min())
+    return float(d)
+
+
+def intersects_many(poly: np.ndarray, others: np.ndarray) -> np.ndarray:
+    """Separating-axis test of one convex polygon against many, all at once.
+
+    Parameters
+    ----------
+    poly : numpy.ndarray, shape (K, 2)
+        A normalised convex polygon (see :func:`as_polygon`) [m].
+    others : numpy.ndarray, shape (N, M, 2)
+        N convex polygons with M vertices each, in either orientation (for example
+        sampled footprint corners) [m].
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (N,)
+        True where the polygons meet (touching counts as meeting).
+    """
+    poly = np.asarray(poly, dtype=np.float64)
+    others = np.asarray(others, dtype=np.float64)
+    if others.ndim != 3 or others.shape[2] != 2:
+        raise ValueError(f"others must have shape (N, M, 2), got {others.shape}")
+    # Axes of poly: (K, 2); projections of others onto them (N, K, M).
+    n_p = np.stack([np.roll(poly, -1, 0)[:, 1] - poly[:, 1],
+                    poly[:, 0] - np.roll(poly, -1, 0)[:, 0]], axis=-1)
+    proj_p = poly @ n_p.T  # (K_vertices, K_axes)
+    p_lo, p_hi = proj_p.min(axis=0), proj_p.max(axis=0)
+    proj_o = np.einsum("nmd,kd->nkm", others, n_p)
+    apart = (proj_o.min(axis=2) > p_hi) | (proj_o.max(axis=2) < p_lo)
+    separated = apart.any(axis=1)
+    # Axes of the others: edge normals (orientation does not matter for an interval test).
+    e = np.roll(others, -1, axis=1) - others
+    n_o = np.stack([e[..., 1], -e[..., 0]], axis=-1)  # (N, M, 2)
+    proj_oo = np.einsum("nmd,njd->njm", others, n_o)  # (N, axes M, vertices M)
+    proj_po = np.einsum("kd,njd->njk", poly, n_o)  # (N, axes M, vertices K)
+    apart_o = (proj_po.min(axis=2) > proj_oo.max(axis=2)) | (
+        proj_po.max(axis=2) < proj_oo.min(axis=2)
+    )
+    separated |= apart_o.any(axis=1)
+    return ~separated
+
+
+def swept_polygon(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Convex hull of two footprints: the area a convex body covers moving from a to b.
+
+    Exact for a translation between the two poses; for a turn it is the convex hull of
+    the two poses, which holds the body at both ends (callers sample densely enough that
+    the heading changes little per step).
+    """
+    return convex_hull_points(np.vstack([a, b]))
