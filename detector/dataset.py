@@ -13,6 +13,7 @@ from detector.kitti import (
     Object3D,
     filter_finite_points,
     frame_path,
+    objects_to_velo_boxes,
     read_calib,
     read_imageset,
     read_labels,
@@ -39,6 +40,15 @@ class KittiFrame:
     points: np.ndarray
     objects: list[Object3D]
     calib: Calib
+
+    def velo_boxes(self, types=None) -> tuple[np.ndarray, list[str]]:
+        """Labelled boxes (N, 7) ``[x, y, z, l, w, h, yaw]`` in the velodyne frame and
+        their class names; DontCare regions left out, and only ``types`` (an iterable
+        of class names) when given."""
+        wanted = None if types is None else set(types)
+        objs = [o for o in self.objects if o.type != "DontCare"
+                and (wanted is None or o.type in wanted)]
+        return objects_to_velo_boxes(objs, self.calib), [o.type for o in objs]
 
 
 class KittiDataset:

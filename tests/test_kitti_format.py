@@ -165,6 +165,9 @@ def test_dataset(tmp_path):
     assert ds.has_labels(0) and not ds.has_labels(1)
     assert np.array_equal(f1.calib.P2, read_calib(TRAIN / "calib" / "000001.txt").P2)
     assert [f.frame_id for f in ds] == FRAMES
+    boxes, names = f0.velo_boxes()
+    assert boxes.shape == (1, 7) and names == ["Pedestrian"]
+    assert f0.velo_boxes(types=["Car"])[0].shape == (0, 7) and f1.velo_boxes()[1] == []
     with pytest.raises(IndexError):
         ds[2]
     with pytest.raises(FileNotFoundError, match="val"):
