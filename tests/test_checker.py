@@ -1,0 +1,126 @@
+"""CollisionChecker (FCL broadphase) against pairwise collides and shapely."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import shapely
+
+from uncertain_objects import CollisionChecker, collides
+from uncertain_objects.boxes import box_corners
+from uncertain_objects.geometry import convex_hull_points
+
+
+def random_hulls(rng: np.random.Generator, n: int, spread: float = 20.0) -> list[np.ndarray]:
+    out = []
+    for _ in range(n):
+        k = int(rng.integers(3, 40))
+        centre = rng.uniform(-spread, spread, 2)
+        axes = rng.uniform(0.3, 3, 2)
+        out.append(convex_hull_points(centre + rng.standard_normal((k, 2)) * axes))
+    return out
+
+
+def random_rects(rng: np.random.Generator, n: int, spread: float = 20.0, length=4.5, width=1.9):
+    xy = rng.uniform(-spread, spread, (n, 2))
+    yaw = rng.uniform(-np.pi, np.pi, n)
+    return box_corners(xy[:, 0], xy[:, 1], yaw, length, width)
+
+
+def pairwise(egos, hulls) -> np.ndarray:
+    return np.array([[shapely.Polygon(e).intersects(shapely.Polygon(h)) for h in hulls]
+                     for e in egos], dtype=bool).reshape(len(egos), len(hulls))
+
+
+def test_query_agrees_with_pairwise_collides():
+    rng = np.random.default_rng(31)
+    hulls = random_hulls(rng, 40)
+    egos = random_rects(rng, 30)
+    checker = CollisionChecker(hulls)
+    got = checker.query(egos)
+    ref = np.array([[collides(e, h) for h in hulls] for e in egos])
+    assert got.shape == (30, 40)
+    assert got.any() and not got.all()
+    np.testing.assert_array_equal(got, ref)
+    np.testing.assert_array_equal(got, pairwise(egos, hulls))
+
+
+def test_moved_ego_objects_give_fresh_answers():
+    """Queries reuse and move the ego boxes; every answer must match a fresh check."""
+    rng = np.random.default_rng(32)
+    hulls = random_hulls(rng, 25, spread=10)
+    checker = CollisionChecker(hulls)
+    for _ in range(5):
+        egos = random_rects(rng, 12, spread=10)
+        np.testing.assert_array_equal(checker.query(egos), pairwise(egos, hulls))
+    # Another size, then general convex (non-rectangular) ego polygons.
+    egos = random_rects(rng, 12, spread=10, length=2.0, width=1.0)
+    np.testing.assert_array_equal(checker.query(egos), pairwise(egos, hulls))
+    egos = random_hulls(rng, 12, spread=10)
+    np.testing.assert_array_equal(checker.query(egos), pairwise(egos, hulls))
+
+
+def test_time_indexed_trajectories_agree_with_pairwise():
+    rng = np.random.default_rng(33)
+    n_steps, n_traj = 6, 5
+    hulls = [random_hulls(rng, int(rng.integers(0, 12)), spread=15) for _ in range(n_steps)]
+    x = np.linspace(-15, 15, n_steps)
+    ego = np.stack([box_corners(x, np.full(n_steps, lane), 0.0, 4.5, 1.9)
+                    for lane in np.linspace(-12, 12, n_traj)])
+    checker = CollisionChecker(hulls)
+    assert checker.n_hulls == [len(h) for h in hulls]
+    res = checker.query_trajectories(ego)
+    ref = np.zeros((n_traj, n_steps), dtype=bool)
+    ref_hits = [[] for _ in range(n_traj)]
+    for i in range(n_traj):
+        for t in range(n_steps):
+            for j, h in enumerate(hulls[t]):
+                if collides(ego[i, t], h):
+                    ref[i, t] = True
+                    ref_hits[i].append((t, j))
+    np.testing.assert_array_equal(res.by_step, ref)
+    np.testing.assert_array_equal(res.collides, ref.any(axis=1))
+    assert res.hits == ref_hits
+    assert ref.any()
+    # A hull of step t never answers for another step.
+    for t in range(n_steps):
+        np.testing.assert_array_equal(checker.query(ego[:, t], step=t),
+                                      pairwise(ego[:, t], hulls[t]))
+
+
+def test_mapping_of_steps_and_empty_steps():
+    sq = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+    checker = CollisionChecker({0.5: [sq + [10, 0]], 0.0: [sq], 1.0: []})
+    assert checker.steps == (0.0, 0.5, 1.0)
+    ego = np.stack([sq + [0.5, 0], sq + [9.5, 0], sq + [0.5, 0]])[None]  # one trajectory
+    res = checker.query_trajectories(ego)
+    assert res.by_step.tolist() == [[True, True, False]]
+    assert res.hits == [[(0.0, 0), (0.5, 0)]]
+    with pytest.raises(ValueError, match="step"):
+        checker.query([sq], step=2.0)
+
+
+def test_swept_footprints_catch_tunnelling():
+    """An ego that jumps over a thin hull between two samples is caught only when swept."""
+    wall = np.array([[4.0, -3.0], [4.5, -3.0], [4.5, 3.0], [4.0, 3.0]])
+    x = np.array([0.0, 9.0])
+    ego = box_corners(x, np.zeros(2), 0.0, 4.5, 1.9)[None]
+    checker = CollisionChecker([[wall], [wall]])
+    assert not checker.query_trajectories(ego).collides[0]
+    res = checker.query_trajectories(ego, swept=True)
+    assert res.collides[0] and res.hits == [[(0, 0)]]
+
+
+def test_bad_inputs():
+    sq = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+    with pytest.raises(ValueError, match="single polygon"):
+        CollisionChecker(sq.tolist())
+    with pytest.raises(ValueError, match=r"hulls\[1\]"):
+        CollisionChecker([sq, [[0, 0], [1, 1], [2, 2]]])
+    checker = CollisionChecker([sq])
+    with pytest.raises(ValueError, match="ego_polygons"):
+        checker.query([[[0, 0], [1, 0], [2, 0]]])
+    with pytest.raises(ValueError, match="ego_footprints"):
+        checker.query_trajectories(np.zeros((2, 3, 4, 2)))
+    assert checker.query(np.zeros((0, 4, 2))).shape == (0, 1)
+    assert CollisionChecker([]).query([sq]).shape == (1, 0)
