@@ -73,59 +73,60 @@ def _corners(b: np.ndarray) -> np.ndarray:
     return np.stack([x, y], axis=2)
 
 
-def _clip(poly: np.ndarray, q0: np.ndarray, q1: np.ndarray, tol: np.ndarray) -> np.ndarray:
-    """Clip convex polygons (P, K, 2) by the left half-planes of edges q0 -> q1 (P, 2).
+def _clip(x: np.ndarray, y: np.ndarray, d: np.ndarray, tol: np.ndarray):
+    """Clip convex polygons by one half-plane each.
 
-    Returns (P, K + 1, 2): the clipped polygons, padded by repeating the last vertex
-    (an empty result is all zeros).
+    ``x, y`` (P, K) vertex slots; ``d`` (P, K) signed distance of each vertex to the
+    clip line, positive inside; ``tol`` (P,) slack of the inside test. Returns (P, K + 1)
+    slots of the clipped polygons, the last vertex repeated into unused slots.
     """
-    n_pairs, k = poly.shape[:2]
-    e = q1 - q0
-    rel = poly - q0[:, None, :]
-    d = e[:, None, 0] * rel[..., 1] - e[:, None, 1] * rel[..., 0]
+    n_pairs, k = x.shape
     inside = d >= -tol[:, None]
-    nxt = np.roll(poly, -1, axis=1)
-    d_next = np.roll(d, -1, axis=1)
     crossing = inside != np.roll(inside, -1, axis=1)
-    denom = np.where(crossing, d - d_next, 1.0)
-    t = np.where(crossing, d / denom, 0.0)
-    cut = poly + t[..., None] * (nxt - poly)
-    # Interleave: vertex i (when inside), then the crossing on edge i -> i+1.
-    cand = np.stack([poly, cut], axis=2).reshape(n_pairs, 2 * k, 2)
-    valid = np.stack([inside, crossing], axis=2).reshape(n_pairs, 2 * k)
+    d_next = np.roll(d, -1, axis=1)
+    t = np.where(crossing, d / np.where(crossing, d - d_next, 1.0), 0.0)
+    # Candidates interleaved: vertex i (when inside), then the crossing on edge i -> i+1.
+    cand_x = np.empty((n_pairs, 2 * k))
+    cand_y = np.empty((n_pairs, 2 * k))
+    valid = np.empty((n_pairs, 2 * k), dtype=bool)
+    cand_x[:, 0::2], cand_y[:, 0::2], valid[:, 0::2] = x, y, inside
+    cand_x[:, 1::2] = x + t * (np.roll(x, -1, axis=1) - x)
+    cand_y[:, 1::2] = y + t * (np.roll(y, -1, axis=1) - y)
+    valid[:, 1::2] = crossing
     order = np.argsort(~valid, axis=1, kind="stable")[:, : k + 1]
-    out = np.take_along_axis(cand, order[..., None], axis=1)
     count = valid.sum(axis=1)
-    last = np.take_along_axis(out, np.maximum(count - 1, 0)[:, None, None], axis=1)
-    slot = np.arange(k + 1)[None, :]
-    out = np.where((slot >= count[:, None])[..., None], last, out)
-    out[count == 0] = 0.0
-    return out
-
-
-def _polygon_area(poly: np.ndarray) -> np.ndarray:
-    x, y = poly[..., 0], poly[..., 1]
-    return 0.5 * np.sum(x * np.roll(y, -1, axis=-1) - np.roll(x, -1, axis=-1) * y, axis=-1)
+    rows = np.arange(n_pairs)
+    last = order[rows, np.maximum(count - 1, 0)]
+    order = np.where(np.arange(k + 1)[None, :] >= count[:, None], last[:, None], order)
+    flat = order + (2 * k) * rows[:, None]
+    # An empty result repeats one outside vertex in every slot: zero area.
+    return cand_x.ravel()[flat], cand_y.ravel()[flat]
 
 
 def _intersection_area(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Intersection areas of paired boxes a[i], b[i] (P, 5), in chunks."""
+    """Intersection areas of paired boxes a[i], b[i] (P, 5), in chunks.
+
+    a is clipped in b's own frame, where b is the axis-aligned box
+    ``|x| <= l_b / 2, |y| <= w_b / 2``: the clip distances are plain differences.
+    """
     out = np.empty(len(a))
     for start in range(0, len(a), _CHUNK):
-        sa, sb = a[start:start + _CHUNK].copy(), b[start:start + _CHUNK].copy()
-        # Work relative to b's centre: smaller coordinates, smaller rounding.
-        centre = sb[:, 0:2].copy()
-        sa[:, 0:2] -= centre
-        sb[:, 0:2] = 0.0
-        poly = _corners(sa)
-        clip = _corners(sb)
-        scale = np.hypot(sa[:, 0], sa[:, 1]) + np.hypot(sa[:, 2], sa[:, 3]) \
-            + np.hypot(sb[:, 2], sb[:, 3]) + 1e-300
-        for edge in range(4):
-            q0, q1 = clip[:, edge], clip[:, (edge + 1) % 4]
-            tol = _REL_TOL * np.hypot(*(q1 - q0).T) * scale
-            poly = _clip(poly, q0, q1, tol)
-        out[start:start + _CHUNK] = np.maximum(_polygon_area(poly), 0.0)
+        sa, sb = a[start:start + _CHUNK], b[start:start + _CHUNK]
+        cb, sn = np.cos(sb[:, 4]), np.sin(sb[:, 4])
+        dx, dy = sa[:, 0] - sb[:, 0], sa[:, 1] - sb[:, 1]
+        local = np.column_stack([cb * dx + sn * dy, -sn * dx + cb * dy, sa[:, 2], sa[:, 3],
+                                 sa[:, 4] - sb[:, 4]])
+        corners = _corners(local)
+        x, y = corners[..., 0], corners[..., 1]
+        hx, hy = 0.5 * sb[:, 2:3], 0.5 * sb[:, 3:4]
+        tol = _REL_TOL * (np.abs(local[:, 0]) + np.abs(local[:, 1]) + sa[:, 2] + sa[:, 3]
+                          + sb[:, 2] + sb[:, 3])
+        x, y = _clip(x, y, hx - x, tol)
+        x, y = _clip(x, y, hx + x, tol)
+        x, y = _clip(x, y, hy - y, tol)
+        x, y = _clip(x, y, hy + y, tol)
+        area = 0.5 * np.sum(x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y, axis=1)
+        out[start:start + _CHUNK] = np.maximum(area, 0.0)
     return out
 
 
