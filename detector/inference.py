@@ -206,7 +206,7 @@ def match_passes(boxes: list[np.ndarray], scores: list[np.ndarray], iou_threshol
     Returns a list of clusters, each an (n, 2) int array of (pass, index) pairs with
     the seed first.
     """
-    from detector.bev_iou import bev_iou
+    from detector.bev_iou import bev_iou_paired
 
     owner = np.concatenate([np.full(len(b), t) for t, b in enumerate(boxes)]).astype(int)
     local = np.concatenate([np.arange(len(b)) for b in boxes]).astype(int)
@@ -214,7 +214,12 @@ def match_passes(boxes: list[np.ndarray], scores: list[np.ndarray], iou_threshol
         return []
     allb = np.concatenate(boxes, 0)
     alls = np.concatenate(scores, 0)
-    iou = bev_iou(allb, allb)
+    # rotated IoU only for pairs whose circumscribed circles meet
+    rad = 0.5 * np.hypot(allb[:, 2], allb[:, 3])
+    dist = np.hypot(allb[:, None, 0] - allb[None, :, 0], allb[:, None, 1] - allb[None, :, 1])
+    ii, jj = np.nonzero(dist < rad[:, None] + rad[None, :])
+    iou = np.zeros((len(allb), len(allb)))
+    iou[ii, jj] = bev_iou_paired(allb[ii], allb[jj])
     free = np.ones(len(allb), bool)
     clusters = []
     for seed in np.argsort(-alls, kind="stable"):

@@ -1,8 +1,9 @@
 """Residual feature extractor: grid map (B, C, H, W) -> features (B, F, H/4, W/4).
 
 At the default 0.16 m cells a feature cell covers 0.64 m, fine enough for pedestrians.
-Layout: a stride-2 stem, a stride-2 stage of residual blocks (the output resolution),
-a further stride-2 stage for context, upsampled and fused back by addition. Every
+Layout: a stride-2 stem, a stride-2 residual stage (the output resolution), a further
+stride-2 residual stage for context, upsampled and added to a 1x1 projection of the
+stride-4 stage (about 0.7 GMAC on the default 320 x 320 map). Every
 convolution is conv -> batch norm -> MC dropout (pre-activation, Gal-style) -> ReLU.
 """
 
@@ -59,18 +60,18 @@ class Backbone(nn.Module):
 
     def __init__(self, in_channels: int, width: int = 64, p: float = 0.0):
         super().__init__()
-        w1, w2, w3 = width // 2, width, width * 3 // 2
+        w1, w2, w3 = width * 3 // 8, width * 3 // 4, width * 3 // 2
         self.stem = ConvBNDrop(in_channels, w1, stride=2, p=p)
         self.down2 = ConvBNDrop(w1, w2, stride=2, p=p)
         self.stage2 = ResBlock(w2, p)
         self.down3 = ConvBNDrop(w2, w3, stride=2, p=p)
-        self.stage3 = nn.Sequential(ResBlock(w3, p), ResBlock(w3, p))
-        self.lateral = ConvBNDrop(w3, w2, p=p, k=1)
-        self.fuse = ConvBNDrop(w2, w2, p=p)
-        self.out_channels = w2
+        self.stage3 = ResBlock(w3, p)
+        self.lateral = ConvBNDrop(w3, width, p=p, k=1)
+        self.skip = ConvBNDrop(w2, width, p=p, k=1)
+        self.out_channels = width
 
     def forward(self, grid: torch.Tensor) -> torch.Tensor:
         x = self.stage2(self.down2(self.stem(grid)))
         y = self.lateral(self.stage3(self.down3(x)))
         y = F.interpolate(y, size=x.shape[-2:], mode="nearest")
-        return self.fuse(x + y)
+        return self.skip(x) + y

@@ -28,7 +28,7 @@ class RPNOutput:
 
 
 class RPN(nn.Module):
-    """3x3 convolution then 1x1 outputs for the A anchors of each feature cell.
+    """3x3 convolution (F -> F/2) then 1x1 outputs for the A anchors of each feature cell.
 
     Parameters
     ----------
@@ -39,9 +39,9 @@ class RPN(nn.Module):
 
     def __init__(self, channels: int, p: float = 0.0, cls_noise: bool = False):
         super().__init__()
-        self.conv = ConvBNDrop(channels, channels, p=p)
+        self.conv = ConvBNDrop(channels, channels // 2, p=p)
         self.per_anchor = 8 if cls_noise else 7
-        self.out = nn.Conv2d(channels, NUM_ANCHORS * self.per_anchor, 1)
+        self.out = nn.Conv2d(channels // 2, NUM_ANCHORS * self.per_anchor, 1)
         self.cls_noise = cls_noise
         with torch.no_grad():  # start with low objectness (focal-loss prior 0.01)
             bias = self.out.bias.view(NUM_ANCHORS, self.per_anchor)

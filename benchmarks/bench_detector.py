@@ -1,0 +1,89 @@
+"""Detector speed on the default 320 x 320 grid map: one deterministic pass and the
+three MC schemes at T=15, as ratios measured in one run, plus peak memory.
+
+Run: python benchmarks/bench_detector.py [--threads N] [--repeats R] [--model NAME|CKPT]
+Uses bundled weights when present, else a randomly initialised network (same cost).
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import time
+
+import numpy as np
+import torch
+
+
+def _scan(n: int = 60000, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    ground = np.column_stack([rng.uniform(0, 51, n), rng.uniform(-25, 25, n),
+                              rng.normal(-1.73, 0.03, n), rng.uniform(0, 1, n)])
+    objs = []
+    for _ in range(15):  # box-like clusters of returns
+        cx, cy = rng.uniform(5, 48), rng.uniform(-20, 20)
+        m = 400
+        objs.append(np.column_stack([cx + rng.uniform(-2, 2, m), cy + rng.uniform(-0.8, 0.8, m),
+                                     rng.uniform(-1.7, -0.2, m), rng.uniform(0, 1, m)]))
+    return np.concatenate([ground, *objs]).astype(np.float32)
+
+
+def _time(fn, repeats: int) -> float:
+    fn()  # warm-up
+    ts = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    return float(np.median(ts))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--T", type=int, default=15)
+    ap.add_argument("--model", default=None)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    from detector.api import Detector, load_detector
+    from detector.gridmap import GridSpec, build_gridmap
+    from detector.inference import run_inference
+    from detector.model import GridGeometry, TwoStageDetector
+
+    spec = GridSpec()
+    try:
+        det = load_detector(args.model or "dropout_head", device="cpu")
+        source = "trained weights"
+    except (FileNotFoundError, ValueError):
+        torch.manual_seed(0)
+        det = Detector(TwoStageDetector("dropout_head", len(spec.channels)), spec, "cpu")
+        source = "random weights"
+    pts = _scan()
+    t_grid = _time(lambda: build_gridmap(pts, spec), args.repeats)
+    grid = torch.from_numpy(build_gridmap(pts, spec))[None]
+    geo = GridGeometry(spec.x_range[0], spec.y_range[0], spec.cell_size)
+    model = det.model
+
+    def run(mode, T):
+        return lambda: run_inference(model, grid, geo, T, mode, det.settings)
+
+    with torch.no_grad():
+        base = _time(run("deterministic", 1), args.repeats)
+        rows = [("deterministic (1 pass)", 1, base)]
+        for mode in ("anchorwise", "batched_head", "full_passes"):
+            reps = max(1, args.repeats // 3) if mode == "full_passes" else args.repeats
+            rows.append((mode, args.T, _time(run(mode, args.T), reps)))
+        n_rois = model(grid, geo)[0][0].shape[0]
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"detector benchmark: {source}, grid {tuple(grid.shape)}, {n_rois} RoIs, "
+          f"{args.threads} threads, median of {args.repeats}")
+    print(f"grid map build (numpy, {len(pts)} points): {1000 * t_grid:.1f} ms")
+    print(f"{'scheme':<24}{'T':>4}{'ms':>10}{'x one pass':>12}")
+    for name, T, t in rows:
+        print(f"{name:<24}{T:>4}{1000 * t:>10.1f}{t / base:>12.2f}")
+    print(f"peak resident memory of the process: {peak:.0f} MiB")
+
+
+if __name__ == "__main__":
+    main()
