@@ -14,6 +14,8 @@ circumscribed-circle and axis-aligned-box prefilter skips the pairs that cannot 
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 __all__ = ["bev_corners", "bev_iou", "bev_iou_paired", "rotated_nms"]
@@ -73,6 +75,20 @@ def _corners(b: np.ndarray) -> np.ndarray:
     return np.stack([x, y], axis=2)
 
 
+@functools.cache
+def _compaction_table(width: int) -> np.ndarray:
+    """For every pattern of ``width`` valid flags (bit i = slot i), the slots to gather:
+    the valid ones in order, then the last valid one repeated, ``width // 2 + 1`` in all
+    (slot 0 throughout when none is valid)."""
+    codes = np.arange(1 << width)
+    valid = (codes[:, None] >> np.arange(width)) & 1 == 1
+    order = np.argsort(~valid, axis=1, kind="stable")[:, : width // 2 + 1]
+    count = valid.sum(axis=1)
+    last = order[codes, np.clip(count - 1, 0, width // 2)]  # more than k + 1 cannot occur
+    fill = np.arange(width // 2 + 1)[None, :] >= count[:, None]
+    return np.where(fill, last[:, None], order)
+
+
 def _clip(x: np.ndarray, y: np.ndarray, d: np.ndarray, tol: np.ndarray):
     """Clip convex polygons by one half-plane each.
 
@@ -93,11 +109,9 @@ def _clip(x: np.ndarray, y: np.ndarray, d: np.ndarray, tol: np.ndarray):
     cand_x[:, 1::2] = x + t * (np.roll(x, -1, axis=1) - x)
     cand_y[:, 1::2] = y + t * (np.roll(y, -1, axis=1) - y)
     valid[:, 1::2] = crossing
-    order = np.argsort(~valid, axis=1, kind="stable")[:, : k + 1]
-    count = valid.sum(axis=1)
+    code = valid.astype(np.int64) @ (1 << np.arange(2 * k, dtype=np.int64))
+    order = _compaction_table(2 * k)[code]
     rows = np.arange(n_pairs)
-    last = order[rows, np.maximum(count - 1, 0)]
-    order = np.where(np.arange(k + 1)[None, :] >= count[:, None], last[:, None], order)
     flat = order + (2 * k) * rows[:, None]
     # An empty result repeats one outside vertex in every slot: zero area.
     return cand_x.ravel()[flat], cand_y.ravel()[flat]
