@@ -1,0 +1,269 @@
+"""Typed configuration of the closed-loop harness: frozen dataclasses, one default each.
+
+Every bundle is a frozen dataclass with a ``default_config()`` constructor; changes go
+through :func:`dataclasses.replace`, so a configuration is a value that can be sent to
+a worker process, hashed into a setting key and written next to its results.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, replace
+
+ENV_IDS = ("highway-fast-v0", "highway-v0")
+PERCEPTION_MODES = ("oracle", "noise", "detector")
+HULL_METHODS = ("median", "paper", "joint", "sampled", "calibrated")
+
+
+def _choice(name: str, value: str, choices: tuple[str, ...]) -> str:
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {', '.join(choices)}; got {value!r}")
+    return value
+
+
+def _positive(name: str, value: float) -> None:
+    if not (value > 0):
+        raise ValueError(f"{name} must be positive, got {value!r}")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """The highway-env scene.
+
+    Parameters
+    ----------
+    env_id : ``highway-fast-v0`` (default) or ``highway-v0``.
+    lanes : number of lanes.
+    vehicles : number of other vehicles.
+    density : highway-env's ``vehicles_density``.
+    duration : episode length [s].
+    policy_frequency : ego decisions per second [Hz].
+    simulation_frequency : integration steps per second [Hz]; a multiple of
+        ``policy_frequency``.
+    """
+
+    env_id: str = "highway-fast-v0"
+    lanes: int = 3
+    vehicles: int = 15
+    density: float = 1.0
+    duration: float = 30.0
+    policy_frequency: int = 5
+    simulation_frequency: int = 5
+
+    def __post_init__(self) -> None:
+        _choice("env_id", self.env_id, ENV_IDS)
+        if self.lanes < 1:
+            raise ValueError(f"lanes must be >= 1, got {self.lanes!r}")
+        if self.vehicles < 0:
+            raise ValueError(f"vehicles must be >= 0, got {self.vehicles!r}")
+        _positive("density", self.density)
+        _positive("duration", self.duration)
+        _positive("policy_frequency", self.policy_frequency)
+        if self.simulation_frequency % self.policy_frequency:
+            raise ValueError(
+                f"simulation_frequency must be a multiple of policy_frequency "
+                f"({self.policy_frequency}), got {self.simulation_frequency!r}")
+
+    @property
+    def dt(self) -> float:
+        """Policy step [s]."""
+        return 1.0 / self.policy_frequency
+
+    @property
+    def substeps(self) -> int:
+        """Integration steps per policy step."""
+        return self.simulation_frequency // self.policy_frequency
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    """Noise perception: true boxes plus distance-dependent Gaussian noise.
+
+    The reported standard deviation at distance ``d`` [m] from the ego is
+    ``std0 + slope * d`` per component; the noise actually drawn has
+    ``miscalibration`` times that std (1 = calibrated, 2 = variance under-reported
+    fourfold).
+
+    Parameters
+    ----------
+    range_m : detection range [m] around the ego.
+    pos_std0, pos_std_slope : position std [m] and its growth [m/m].
+    yaw_std0, yaw_std_slope : heading std [rad] and its growth [rad/m].
+    extent_std0, extent_std_slope : std of log length and log width, and its growth [1/m].
+    miss_prob0, miss_prob_slope : probability of missing an object, and its growth [1/m].
+    false_positives : mean number of false detections per frame (Poisson).
+    miscalibration : real std over reported std.
+    """
+
+    range_m: float = 80.0
+    pos_std0: float = 0.15
+    pos_std_slope: float = 0.01
+    yaw_std0: float = 0.02
+    yaw_std_slope: float = 0.001
+    extent_std0: float = 0.03
+    extent_std_slope: float = 0.001
+    miss_prob0: float = 0.02
+    miss_prob_slope: float = 0.002
+    false_positives: float = 0.1
+    miscalibration: float = 1.0
+
+    def __post_init__(self) -> None:
+        _positive("range_m", self.range_m)
+        _positive("miscalibration", self.miscalibration)
+        for name in ("pos_std0", "pos_std_slope", "yaw_std0", "yaw_std_slope", "extent_std0",
+                     "extent_std_slope", "miss_prob0", "miss_prob_slope", "false_positives"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Constant-velocity Kalman tracker.
+
+    Parameters
+    ----------
+    process_noise : spectral density of the white-noise acceleration [m^2/s^3].
+    gate_chi2 : Mahalanobis gate on the position innovation (chi2, 2 dof).
+    birth_speed_std : std of a new track's velocity around the ego's [m/s].
+    max_misses : a track dies after this many frames without a detection.
+    """
+
+    process_noise: float = 2.0
+    gate_chi2: float = 13.8
+    birth_speed_std: float = 6.0
+    max_misses: int = 3
+
+    def __post_init__(self) -> None:
+        _positive("process_noise", self.process_noise)
+        _positive("gate_chi2", self.gate_chi2)
+        _positive("birth_speed_std", self.birth_speed_std)
+        if self.max_misses < 0:
+            raise ValueError(f"max_misses must be >= 0, got {self.max_misses!r}")
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Sampling planner over lanes and target speeds, with a QP-smoothed speed profile.
+
+    Parameters
+    ----------
+    hull : ``median | paper | joint | sampled | calibrated``.
+    p : confidence level of the hulls.
+    horizon_s : planning horizon [s].
+    check_dt : time between collision checks [s]; the ego and the objects are swept
+        between checks.
+    speed_deltas : target speeds relative to the current one [m/s].
+    max_speed : speed limit [m/s].
+    accel_max, brake_comfort, brake_max : acceleration limits [m/s^2].
+    replan_every : policy steps between plans (the plan's controls drive in between).
+    gap_margin : longitudinal margin kept behind a hull in the QP [m].
+    risk_weight : weight of ``risk_bound`` against progress in the score [m].
+    risk_top_k : number of best safe candidates scored with ``risk_bound``.
+    """
+
+    hull: str = "joint"
+    p: float = 0.95
+    horizon_s: float = 4.0
+    check_dt: float = 0.4
+    speed_deltas: tuple[float, ...] = (-5.0, 0.0, 5.0)
+    max_speed: float = 30.0
+    accel_max: float = 2.0
+    brake_comfort: float = 3.0
+    brake_max: float = 5.0
+    replan_every: int = 2
+    gap_margin: float = 2.0
+    risk_weight: float = 20.0
+    risk_top_k: int = 0
+
+    def __post_init__(self) -> None:
+        _choice("hull", self.hull, HULL_METHODS)
+        if not (0.0 < self.p < 1.0):
+            raise ValueError(f"p must lie in (0, 1), got {self.p!r}")
+        for name in ("horizon_s", "check_dt", "max_speed", "accel_max", "brake_comfort",
+                     "brake_max"):
+            _positive(name, getattr(self, name))
+        if self.replan_every < 1:
+            raise ValueError(f"replan_every must be >= 1, got {self.replan_every!r}")
+
+
+@dataclass(frozen=True)
+class FaultConfig:
+    """Injected faults, each a per-frame probability (all zero: no faults).
+
+    Parameters
+    ----------
+    empty : the perception frame comes back empty.
+    nan : a detection comes back with NaN entries.
+    exception : perception raises.
+    tracker_reset : the tracker loses all its tracks.
+    """
+
+    empty: float = 0.0
+    nan: float = 0.0
+    exception: float = 0.0
+    tracker_reset: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("empty", "nan", "exception", "tracker_reset"):
+            v = getattr(self, name)
+            if not (0.0 <= v <= 1.0):
+                raise ValueError(f"{name} must lie in [0, 1], got {v!r}")
+
+    @property
+    def any(self) -> bool:
+        return any((self.empty, self.nan, self.exception, self.tracker_reset))
+
+    @classmethod
+    def standard(cls) -> FaultConfig:
+        """The ``--faults`` mix: each fault on about 3% of frames."""
+        return cls(empty=0.03, nan=0.03, exception=0.03, tracker_reset=0.03)
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """One episode setting: scene, perception, tracker, planner, faults.
+
+    Parameters
+    ----------
+    perception : ``oracle | noise | detector``.
+    policy : ``planner`` (ours) or ``idm`` (highway-env's own IDM/MOBIL ego).
+    label : the value written to the ``hull`` column (the hull method, ``oracle``
+        or ``idm``).
+    """
+
+    env: EnvConfig = field(default_factory=EnvConfig)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    faults: FaultConfig = field(default_factory=FaultConfig)
+    perception: str = "noise"
+    policy: str = "planner"
+    label: str = ""
+
+    def __post_init__(self) -> None:
+        _choice("perception", self.perception, PERCEPTION_MODES)
+        _choice("policy", self.policy, ("planner", "idm"))
+
+    @property
+    def hull_label(self) -> str:
+        return self.label or self.planner.hull
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def default_config() -> SimConfig:
+    """The default setting: noise perception, joint hulls at p = 0.95, highway-fast-v0."""
+    return SimConfig()
+
+
+def oracle_peer(cfg: SimConfig) -> SimConfig:
+    """Our planner on oracle perception (true boxes, zero variance): the ``oracle`` row."""
+    return replace(cfg, perception="oracle", planner=replace(cfg.planner, hull="median"),
+                   noise=replace(cfg.noise, miscalibration=1.0), label="oracle")
+
+
+def idm_peer(cfg: SimConfig) -> SimConfig:
+    """highway-env's own IDM/MOBIL ego: the ``idm`` row."""
+    return replace(cfg, perception="oracle", policy="idm",
+                   planner=replace(cfg.planner, hull="median"),
+                   noise=replace(cfg.noise, miscalibration=1.0), label="idm")

@@ -1,0 +1,143 @@
+"""Tracking controller and the exact ego model, so a checked trajectory is the driven one.
+
+The ego is a highway-env ``Vehicle`` driven by ContinuousAction: a kinematic bicycle
+integrated with explicit Euler at the simulation frequency, the action held over a
+policy step. :func:`bicycle_step` repeats that integration (DESIGN.md frame; the
+equations are unchanged by the reflection), and :func:`rollout` runs the feedback law
+:func:`track_control` through it for a batch of references. Since the ego's dynamics
+are deterministic, the controls of a rollout, sent to highway-env, reproduce the rolled
+out states (to rounding) until the ego is hit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim_harness.env_adapter import ACCEL_RANGE, SPEED_RANGE, STEERING_RANGE
+
+
+@dataclass(frozen=True)
+class ControllerGains:
+    """Gains of :func:`track_control`.
+
+    Parameters
+    ----------
+    k_lateral : lateral error to heading command [1/s].
+    tau_heading : heading time constant [s].
+    max_heading : largest heading relative to the road during a lane change [rad].
+    """
+
+    k_lateral: float = 0.7
+    tau_heading: float = 0.5
+    max_heading: float = 0.2
+
+
+def bicycle_step(state: np.ndarray, accel: np.ndarray, steer: np.ndarray, dt: float,
+                 length: float = 5.0) -> np.ndarray:
+    """One Euler step of highway-env's kinematic bicycle.
+
+    Parameters
+    ----------
+    state : (..., 4) [x, y, yaw, speed] in [m, m, rad, m/s].
+    accel : (...) acceleration [m/s^2]; steer : (...) front-wheel angle [rad].
+    dt : step [s]. length : vehicle length [m] (wheelbase of the model).
+    """
+    x, y, yaw, v = np.moveaxis(state, -1, 0)
+    lo, hi = SPEED_RANGE
+    a = np.where(v > hi, np.minimum(accel, hi - v), accel)
+    a = np.where(v < lo, np.maximum(a, lo - v), a)
+    beta = np.arctan(0.5 * np.tan(steer))
+    return np.stack([
+        x + v * np.cos(yaw + beta) * dt,
+        y + v * np.sin(yaw + beta) * dt,
+        yaw + v * np.sin(beta) / (length / 2) * dt,
+        v + a * dt,
+    ], axis=-1)
+
+
+def track_control(state: np.ndarray, y_ref: np.ndarray, v_next: np.ndarray, dt: float,
+                  gains: ControllerGains = ControllerGains(),
+                  length: float = 5.0) -> tuple[np.ndarray, np.ndarray]:
+    """Controls that steer to the lane line ``y_ref`` and reach speed ``v_next`` in ``dt``.
+
+    Parameters
+    ----------
+    state : (..., 4) [x, y, yaw, speed]. y_ref : (...) lane centre [m].
+    v_next : (...) speed wanted at the end of the step [m/s]. dt : policy step [s].
+
+    Returns
+    -------
+    accel [m/s^2], steer [rad], both clipped to highway-env's action ranges.
+    """
+    _, y, yaw, v = np.moveaxis(state, -1, 0)
+    accel = np.clip((v_next - v) / dt, *ACCEL_RANGE)
+    vs = np.maximum(v, 1.0)
+    heading_cmd = np.clip(-np.arctan(gains.k_lateral * (y - y_ref) / vs),
+                          -gains.max_heading, gains.max_heading)
+    rate = (heading_cmd - yaw) / max(gains.tau_heading, dt)
+    sin_beta = np.clip(rate * (length / 2) / vs, -0.7, 0.7)
+    steer = np.arctan(2.0 * np.tan(np.arcsin(sin_beta)))
+    return accel, np.clip(steer, *STEERING_RANGE)
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """A batch of driven trajectories.
+
+    Attributes
+    ----------
+    states : (C, K + 1, 4) states at policy steps. fine : (C, K * substeps + 1, 4)
+    states at every integration step. controls : (C, K, 2) [accel, steer] per policy step.
+    """
+
+    states: np.ndarray
+    fine: np.ndarray
+    controls: np.ndarray
+
+
+def rollout(state0: np.ndarray, y_ref: np.ndarray, v_ref: np.ndarray, dt: float,
+            substeps: int, gains: ControllerGains = ControllerGains(),
+            length: float = 5.0) -> Rollout:
+    """Drive :func:`track_control` through the exact model for K policy steps.
+
+    Parameters
+    ----------
+    state0 : (4,) or (C, 4) start state. y_ref : (C,) lane centre per trajectory [m].
+    v_ref : (C, K) speed wanted at the end of each policy step [m/s].
+    dt : policy step [s]. substeps : integration steps per policy step.
+    """
+    v_ref = np.atleast_2d(np.asarray(v_ref, dtype=np.float64))
+    c, k = v_ref.shape
+    state = np.broadcast_to(np.asarray(state0, dtype=np.float64), (c, 4)).copy()
+    y_ref = np.broadcast_to(np.asarray(y_ref, dtype=np.float64), (c,))
+    states = np.empty((c, k + 1, 4))
+    fine = np.empty((c, k * substeps + 1, 4))
+    controls = np.empty((c, k, 2))
+    states[:, 0] = fine[:, 0] = state
+    h = dt / substeps
+    for i in range(k):
+        a, s = track_control(state, y_ref, v_ref[:, i], dt, gains, length)
+        controls[:, i, 0], controls[:, i, 1] = a, s
+        for j in range(substeps):
+            state = bicycle_step(state, a, s, h, length)
+            fine[:, i * substeps + j + 1] = state
+        states[:, i + 1] = state
+    return Rollout(states, fine, controls)
+
+
+def speed_profile(v0: float, v_target: np.ndarray, n: int, dt: float, accel_max: float,
+                  brake: float) -> np.ndarray:
+    """Speeds (C, n) approaching each target with bounded acceleration and braking.
+
+    Parameters
+    ----------
+    v0 : current speed [m/s]. v_target : (C,) target speeds [m/s].
+    n : policy steps. dt : policy step [s]. accel_max, brake : limits [m/s^2] (> 0).
+    """
+    v_target = np.asarray(v_target, dtype=np.float64)
+    t = dt * np.arange(1, n + 1)
+    up = np.minimum(v0 + accel_max * t[None, :], v_target[:, None])
+    down = np.maximum(v0 - brake * t[None, :], v_target[:, None])
+    return np.where(v_target[:, None] >= v0, up, down)

@@ -1,0 +1,105 @@
+"""Fault injection (``--faults``) and the guard that turns faults into safe braking.
+
+:class:`FaultInjector` wraps a perception mode and, from its own random stream, makes
+frames come back empty, makes a detection NaN, raises, or tells the episode to wipe
+the tracker. :func:`guarded_detect` is what the episode loop calls for every frame
+with or without injection: an exception or non-finite detections are handled, logged
+as one line and counted, never propagated.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sim_harness.config import FaultConfig
+from sim_harness.env_adapter import Scene
+from sim_harness.perception import Detections, Perception
+
+log = logging.getLogger("sim_harness.faults")
+
+FAULT_KINDS = ("empty", "nan", "exception", "tracker_reset")
+
+
+class InjectedFault(RuntimeError):
+    """The exception a faulty perception frame raises."""
+
+
+@dataclass
+class FaultCounts:
+    """Faults handled in one episode, by kind."""
+
+    counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(FAULT_KINDS, 0))
+
+    def add(self, kind: str, message: str) -> None:
+        self.counts[kind] += 1
+        log.warning("fault %s: %s", kind, message)
+
+    def row(self) -> dict[str, int]:
+        return {f"faults_{k}": v for k, v in self.counts.items()}
+
+
+class FaultInjector:
+    """A perception mode that misbehaves on purpose.
+
+    Parameters
+    ----------
+    inner : the perception being wrapped. cfg : per-frame fault probabilities.
+    rng : the injector's own random stream (so injected faults do not shift the
+        perception noise).
+    """
+
+    def __init__(self, inner: Perception, cfg: FaultConfig, rng: np.random.Generator) -> None:
+        self.inner, self.cfg, self.rng = inner, cfg, rng
+        self.reset_tracker = False
+
+    def detect(self, scene: Scene, rng: np.random.Generator) -> Detections:
+        u = self.rng.random(4)
+        self.reset_tracker = bool(u[3] < self.cfg.tracker_reset)
+        dets = self.inner.detect(scene, rng)
+        if u[2] < self.cfg.exception:
+            raise InjectedFault("injected perception failure")
+        if u[0] < self.cfg.empty:
+            return Detections.empty()
+        if u[1] < self.cfg.nan:
+            mean, cov = dets.mean.copy(), dets.cov.copy()
+            if len(dets):
+                mean[int(self.rng.integers(len(dets))), int(self.rng.integers(6))] = np.nan
+                return Detections(mean, cov, dets.truth)
+            return Detections(np.full((1, 6), np.nan), np.zeros((1, 6, 6)),
+                              np.full(1, -1, dtype=np.int64))
+        return dets
+
+
+def guarded_detect(perception: Perception, scene: Scene, rng: np.random.Generator,
+                   counts: FaultCounts, expect_objects: bool) -> tuple[Detections, bool]:
+    """One perception frame that cannot raise.
+
+    Parameters
+    ----------
+    expect_objects : whether the tracker holds confirmed tracks that were seen in the
+        last frame; an empty frame then counts as a fault.
+
+    Returns
+    -------
+    detections : the finite detections of the frame (empty after an exception).
+    degraded : True when the frame was faulty, so the planner should brake.
+    """
+    t = f"t={scene.time:.1f}s"
+    try:
+        dets = perception.detect(scene, rng)
+    except Exception as exc:  # noqa: BLE001 - any perception failure is handled here
+        counts.add("exception", f"{t} perception raised {type(exc).__name__}: {exc}")
+        return Detections.empty(), True
+    degraded = False
+    finite = np.isfinite(dets.mean).all(axis=1) & np.isfinite(dets.cov).all(axis=(1, 2))
+    if not finite.all():
+        counts.add("nan", f"{t} dropped {int((~finite).sum())} non-finite detection(s)")
+        dets = dets.select(finite)
+        degraded = True
+    elif len(dets) == 0 and expect_objects:
+        counts.add("empty", f"{t} empty perception frame while tracks were confirmed")
+        degraded = True
+    return dets, degraded

@@ -1,0 +1,270 @@
+"""Sampling planner: lanes x target speeds, FCL checks against swept hulls, a QP speed profile.
+
+Each plan rolls out the tracking controller (:mod:`sim_harness.controller`) for every
+candidate (keep lane, change left, change right, each at a few target speeds) over the
+horizon, sweeps the ego footprint between collision-check times, and checks it against
+the confidence hulls of the tracked objects' predictions, swept between the same times,
+through :class:`uncertain_objects.CollisionChecker`. The best safe candidate's speed
+profile is smoothed by :class:`sim_harness.speed_qp.SpeedQP` under the gaps the hulls
+leave; the smoothed trajectory is rolled out and checked again, and is driven only if it
+is safe (else the raw candidate is). With no safe candidate the ego brakes at full
+deceleration in its lane. All geometry is in the road frame, DESIGN.md orientation [m].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim_harness.config import EnvConfig, PlannerConfig
+from sim_harness.controller import Rollout, rollout, speed_profile
+from sim_harness.hulls import convex_hulls, hull_vertices, overlaps_box, trajectories_blocked
+from sim_harness.speed_qp import NO_GAP, SpeedQP
+from uncertain_objects.boxes import box_corners
+
+LANE_CHANGE_COST = 3.0  # [m] of progress a lane change must buy
+REACH_MARGIN = 15.0  # [m] around the candidates' centres within which objects are checked
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The trajectory to drive.
+
+    Attributes
+    ----------
+    controls : (K, 2) [accel [m/s^2], steer [rad]] per policy step.
+    states : (K + 1, 4) rolled-out ego states [x, y, yaw, speed].
+    lane : target lane index. kind : ``candidate``, ``smoothed``, ``emergency`` or
+    ``brake`` (a fault fallback).
+    blocked : (C,) candidates the hulls blocked. blocked_true : (C,) candidates the true
+    boxes blocked (None when no truth was given).
+    hulls_now, hulls_end : vertex arrays of each track's hull at the plan's start and
+    at the end of the horizon.
+    risk : ``risk_bound`` of the driven plan when it was computed, else NaN.
+    candidates : (C, K + 1, 4) rolled-out candidate states (for drawing).
+    """
+
+    controls: np.ndarray
+    states: np.ndarray
+    lane: int
+    kind: str
+    blocked: np.ndarray
+    blocked_true: np.ndarray | None
+    hulls_now: list
+    hulls_end: list
+    risk: float
+    candidates: np.ndarray
+
+    @property
+    def hull_blocked_only(self) -> bool:
+        """Whether a candidate was blocked by the hulls but allowed by the true boxes."""
+        if self.blocked_true is None:
+            return False
+        return bool(np.any(self.blocked & ~self.blocked_true))
+
+
+_QP_CACHE: dict[tuple, SpeedQP] = {}
+
+
+def _speed_qp(n: int, dt: float, accel_max: float, brake_max: float) -> SpeedQP:
+    key = (n, dt, accel_max, brake_max)
+    if key not in _QP_CACHE:  # compiled once per process and shape
+        _QP_CACHE[key] = SpeedQP(n, dt, accel_max, brake_max)
+    return _QP_CACHE[key]
+
+
+class Planner:
+    """Plans an ego trajectory against predicted uncertain objects.
+
+    Parameters
+    ----------
+    cfg : planner settings (hull method, level p, horizon, limits).
+    env : the scene's timing (policy step and integration substeps).
+    rng : randomness for the sampled and paper hull methods.
+    """
+
+    def __init__(self, cfg: PlannerConfig, env: EnvConfig,
+                 rng: np.random.Generator | None = None) -> None:
+        self.cfg, self.env = cfg, env
+        self.dt = env.dt
+        self.K = int(round(cfg.horizon_s / self.dt))
+        self.check_every = int(round(cfg.check_dt / self.dt))
+        if self.check_every < 1 or abs(self.check_every * self.dt - cfg.check_dt) > 1e-9:
+            raise ValueError(f"check_dt must be a multiple of the policy step {self.dt}, "
+                             f"got {cfg.check_dt!r}")
+        if self.K % self.check_every:
+            raise ValueError(f"horizon_s must be a multiple of check_dt {cfg.check_dt}, "
+                             f"got {cfg.horizon_s!r}")
+        self.J = self.K // self.check_every
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+        # The QP brakes at most comfortably; harder braking is the emergency fallback's.
+        self.qp = _speed_qp(self.K, self.dt, cfg.accel_max, cfg.brake_comfort)
+        self._ego_size = (5.0, 2.0)
+
+    @property
+    def check_times(self) -> np.ndarray:
+        """Collision-check times (J + 1,) from now [s]."""
+        return self.cfg.check_dt * np.arange(self.J + 1)
+
+    # -- geometry ---------------------------------------------------------------------
+    def ego_swept(self, ro: Rollout, length: float, width: float) -> list[list[np.ndarray]]:
+        """Per candidate, per check interval: hull of the ego footprints within it."""
+        c = ro.fine.shape[0]
+        m = self.check_every * self.env.substeps
+        f = ro.fine
+        corners = box_corners(f[..., 0], f[..., 1], f[..., 2], length, width)  # (C, F, 4, 2)
+        sets = [corners[i, j * m:(j + 1) * m + 1].reshape(-1, 2)
+                for i in range(c) for j in range(self.J)]
+        flat = convex_hulls(sets)
+        return [flat[i * self.J:(i + 1) * self.J] for i in range(c)]
+
+    def object_swept(self, verts: list[list[np.ndarray]]) -> list[list[np.ndarray]]:
+        """Per check interval j, per object: hull of its polygons at j and j + 1."""
+        n = len(verts[0]) if verts else 0
+        if n == 0:
+            return [[] for _ in range(self.J)]
+        sets = [np.concatenate([verts[j][t], verts[j + 1][t]])
+                for j in range(self.J) for t in range(n)]
+        flat = convex_hulls(sets)
+        return [flat[j * n:(j + 1) * n] for j in range(self.J)]
+
+    def blocked(self, ego: list[list[np.ndarray]], obstacles: list[list[np.ndarray]]
+                ) -> np.ndarray:
+        """(C,) whether any swept ego polygon of a candidate meets a swept obstacle."""
+        return trajectories_blocked(obstacles, ego)
+
+    # -- planning ---------------------------------------------------------------------
+    def candidates(self, ego: np.ndarray, lanes_y: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Target lanes (C,), lane centres (C,) and speed references (C, K).
+
+        Every lane (current, left, right) at every target speed, plus a comfortable
+        stop in the current lane.
+        """
+        cur = int(np.argmin(np.abs(lanes_y - ego[1])))
+        lanes = [ln for ln in (cur, cur - 1, cur + 1) if 0 <= ln < lanes_y.size]
+        speeds = np.clip(ego[3] + np.asarray(self.cfg.speed_deltas), 0.0, self.cfg.max_speed)
+        speeds = np.unique(np.round(speeds, 6))
+        lane_idx = np.r_[np.repeat(lanes, speeds.size), cur]
+        targets = np.r_[np.tile(speeds, len(lanes)), 0.0]  # plus: stop in the lane
+        v_ref = speed_profile(ego[3], targets, self.K, self.dt, self.cfg.accel_max,
+                              self.cfg.brake_comfort)
+        return lane_idx, lanes_y[lane_idx], v_ref
+
+    def hulls(self, pred_mean: np.ndarray, pred_cov: np.ndarray) -> list[list[np.ndarray]]:
+        """Hull vertices per check time and track from predictions (J+1, T, 6[, 6])."""
+        jt = pred_mean.shape[:2]
+        flat = hull_vertices(pred_mean.reshape(-1, 6), pred_cov.reshape(-1, 6, 6),
+                             self.cfg.hull, self.cfg.p, self.rng)
+        return [flat[j * jt[1]:(j + 1) * jt[1]] for j in range(jt[0])]
+
+    def plan(self, ego: np.ndarray, ego_length: float, ego_width: float, lanes_y: np.ndarray,
+             pred_mean: np.ndarray, pred_cov: np.ndarray,
+             true_corners: np.ndarray | None = None) -> Plan:
+        """Choose and smooth a trajectory.
+
+        Parameters
+        ----------
+        ego : (4,) [x, y, yaw, speed]. ego_length, ego_width : [m].
+        lanes_y : (L,) lane centres [m].
+        pred_mean : (J + 1, T, 6), pred_cov : (J + 1, T, 6, 6): each track's predicted
+            box at :attr:`check_times`.
+        true_corners : optional (J + 1, N, 4, 2) true footprints at the same times (for
+            the blocked-share metric only; they never steer the plan).
+        """
+        self._ego_size = (ego_length, ego_width)
+        verts = self.hulls(pred_mean, pred_cov)
+        lane_idx, y_ref, v_ref = self.candidates(ego, lanes_y)
+        ro = rollout(ego, y_ref, v_ref, self.dt, self.env.substeps, length=ego_length)
+        ego_polys = self.ego_swept(ro, ego_length, ego_width)
+        near = self._near(verts, ro)
+        obstacles = self.object_swept([[v[t] for t in near] for v in verts])
+        blocked = self.blocked(ego_polys, obstacles)
+        blocked_true = None
+        if true_corners is not None:
+            blocked_true = blocked.copy()  # only hull-blocked candidates can differ
+            if blocked.any():
+                tnear = self._near([list(c) for c in true_corners], ro)
+                truth = self.object_swept([[c[t] for t in tnear] for c in true_corners])
+                sub = np.flatnonzero(blocked)
+                blocked_true[sub] = self.blocked([ego_polys[i] for i in sub], truth)
+        hulls_now, hulls_end = verts[0], verts[-1]
+        cur = int(np.argmin(np.abs(lanes_y - ego[1])))
+        safe = np.flatnonzero(~blocked)
+        if safe.size == 0:
+            return self._brake(ego, ego_length, lanes_y, self.cfg.brake_max, "emergency",
+                               blocked, blocked_true, hulls_now, hulls_end, ro.states)
+        progress = ro.states[safe, -1, 0] - ego[0]
+        score = progress - LANE_CHANGE_COST * (lane_idx[safe] != cur)
+        best = int(safe[np.argmax(score)])
+        kind, chosen = "candidate", ro
+        pick = best
+        gaps = self._gaps(ro.states[best], ego_length, ego_width, obstacles, ego[0])
+        v_s = self.qp.solve(ego[3], v_ref[best], gaps)
+        if v_s is not None:
+            ro_s = rollout(ego, y_ref[best:best + 1], v_s[None, :], self.dt,
+                           self.env.substeps, length=ego_length)
+            if not self.blocked(self.ego_swept(ro_s, ego_length, ego_width), obstacles)[0]:
+                kind, chosen, pick = "smoothed", ro_s, 0
+        return Plan(chosen.controls[pick], chosen.states[pick], int(lane_idx[best]), kind,
+                    blocked, blocked_true, hulls_now, hulls_end, float("nan"), ro.states)
+
+    def _near(self, verts: list[list[np.ndarray]], ro: Rollout) -> list[int]:
+        """Objects whose polygons come within reach of any candidate (bounding boxes).
+
+        The region is the bounding box of every candidate's footprints, grown by
+        :data:`REACH_MARGIN`; objects outside it cannot meet a candidate or the
+        smoothed profile.
+        """
+        if not verts or not verts[0]:
+            return []
+        xy = ro.fine[..., :2].reshape(-1, 2)
+        lo = xy.min(axis=0) - REACH_MARGIN
+        hi = xy.max(axis=0) + REACH_MARGIN
+        keep = np.zeros(len(verts[0]), dtype=bool)
+        for v in verts:
+            keep |= overlaps_box(v, lo, hi)
+        # A follower in the ego's own lane band is the follower's to avoid: checking it
+        # would make the ego brake in front of it.
+        x0, y0, _, _ = ro.fine[0, 0]
+        length, width = self._ego_size
+        sizes = np.array([len(v) for v in verts[0]])
+        starts = np.r_[0, np.cumsum(sizes)[:-1]]
+        allv = np.concatenate(verts[0])
+        vmax = np.maximum.reduceat(allv, starts, axis=0)
+        vmin = np.minimum.reduceat(allv, starts, axis=0)
+        behind = (vmax[:, 0] < x0 - length / 2) & (vmax[:, 1] > y0 - width / 2) \
+            & (vmin[:, 1] < y0 + width / 2)
+        return np.flatnonzero(keep & ~behind).tolist()
+
+    def _gaps(self, states: np.ndarray, length: float, width: float,
+              obstacles: list[list[np.ndarray]], x0: float) -> np.ndarray:
+        """Furthest admissible travel (K,) behind the hulls in the ego's lateral band [m]."""
+        s_max = np.full(self.K, NO_GAP)
+        for k in range(self.K):
+            j = min(k // self.check_every, self.J - 1)
+            y = states[k + 1, 1]
+            for v in obstacles[j]:
+                if v[:, 1].max() < y - width / 2 - 0.3 or v[:, 1].min() > y + width / 2 + 0.3:
+                    continue
+                front = v[:, 0].min()
+                if front <= x0 + length / 2:  # beside or behind the ego: not a gap
+                    continue
+                s_max[k] = min(s_max[k], front - x0 - length / 2 - self.cfg.gap_margin)
+        return s_max
+
+    def _brake(self, ego, length, lanes_y, decel, kind, blocked, blocked_true, hulls_now,
+               hulls_end, candidates) -> Plan:
+        lane = int(np.argmin(np.abs(lanes_y - ego[1])))
+        v_ref = np.maximum(ego[3] - decel * self.dt * np.arange(1, self.K + 1), 0.0)
+        ro = rollout(ego, lanes_y[lane:lane + 1], v_ref[None, :], self.dt, self.env.substeps,
+                     length=length)
+        return Plan(ro.controls[0], ro.states[0], lane, kind, blocked, blocked_true,
+                    hulls_now, hulls_end, float("nan"), candidates)
+
+    def brake(self, ego: np.ndarray, length: float, lanes_y: np.ndarray) -> Plan:
+        """The fault fallback: comfortable braking in the nearest lane."""
+        empty = np.zeros(0, dtype=bool)
+        return self._brake(ego, length, lanes_y, self.cfg.brake_comfort, "brake", empty,
+                           None, [], [], np.zeros((0, self.K + 1, 4)))

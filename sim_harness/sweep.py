@@ -1,0 +1,164 @@
+"""Sweeps: settings x episode seeds, on a local process pool or as Ray tasks.
+
+Every setting runs on the same episode seeds, so settings meet the same traffic.
+Rows come back in (setting, seed) order whatever the backend, and are written with
+exact float formatting, so the same seeds give a byte-identical ``episodes.csv``;
+wall-clock timings go to ``timings.csv``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import replace
+from pathlib import Path
+
+from sim_harness.config import SimConfig, idm_peer, oracle_peer
+from sim_harness.episode import STAGES, run_episode
+
+BACKENDS = ("process", "ray")
+KEY_COLUMNS = ("perception", "hull", "p", "miscalibration", "seed")
+
+
+def build_settings(base: SimConfig, hulls: Sequence[str], ps: Sequence[float],
+                   miscalibrations: Sequence[float], peers: bool = True) -> list[SimConfig]:
+    """Settings of a sweep: hull methods x levels x miscalibrations, then the peers.
+
+    ``median`` has no level and appears once per miscalibration; the peers (our planner
+    on oracle perception, highway-env's IDM ego) appear once each.
+    """
+    out: list[SimConfig] = []
+    for m in miscalibrations:
+        noise = replace(base.noise, miscalibration=float(m))
+        for h in hulls:
+            for p in ([ps[0]] if h == "median" else ps):
+                out.append(replace(base, noise=noise, label="",
+                                   planner=replace(base.planner, hull=h, p=float(p))))
+    if peers:
+        out += [oracle_peer(base), idm_peer(base)]
+    return out
+
+
+def _task(args: tuple[int, SimConfig, int]) -> tuple[int, int, dict, dict]:
+    index, cfg, seed = args
+    result = run_episode(cfg, seed)
+    return index, seed, result.row, result.timings
+
+
+def run_sweep(settings: Sequence[SimConfig], seeds: Sequence[int], backend: str = "process",
+              workers: int = 1, progress: bool = True, ray_address: str | None = None
+              ) -> tuple[list[dict], list[dict]]:
+    """Run every setting on every seed.
+
+    Parameters
+    ----------
+    settings : the settings. seeds : the episode seeds, shared by all settings.
+    backend : ``process`` (a local process pool; ``workers=1`` runs in this process)
+        or ``ray`` (one Ray task per episode; local Ray unless ``ray_address``).
+    workers : pool size for ``process``; CPUs of a local Ray.
+
+    Returns
+    -------
+    rows : one per (setting, seed), in that order. timings : the same keys plus the
+        wall time per stage [s].
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}; got {backend!r}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers!r}")
+    tasks = [(i, cfg, int(s)) for i, cfg in enumerate(settings) for s in seeds]
+    results = list(_run_ray(tasks, workers, progress, ray_address) if backend == "ray"
+                   else _run_pool(tasks, workers, progress))
+    results.sort(key=lambda r: (r[0], r[1]))
+    rows = [r[2] for r in results]
+    timings = [{**{k: r[2][k] for k in KEY_COLUMNS}, **r[3]} for r in results]
+    return rows, timings
+
+
+def _bar(total: int, progress: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, disable=not progress, unit="episode", dynamic_ncols=True)
+
+
+def _run_pool(tasks, workers: int, progress: bool) -> Iterable:
+    with _bar(len(tasks), progress) as bar:
+        if workers == 1:
+            for t in tasks:
+                yield _task(t)
+                bar.update()
+            return
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            for fut in as_completed([pool.submit(_task, t) for t in tasks]):
+                yield fut.result()
+                bar.update()
+
+
+def _run_ray(tasks, workers: int, progress: bool, address: str | None) -> Iterable:
+    import ray
+
+    started = False
+    if not ray.is_initialized():
+        if address:
+            ray.init(address=address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        started = True
+    try:
+        remote = ray.remote(_task)
+        pending = [remote.remote(t) for t in tasks]
+        with _bar(len(tasks), progress) as bar:
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                for ref in done:
+                    yield ray.get(ref)
+                    bar.update()
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _fmt(value) -> str:
+    if isinstance(value, bool):
+        return str(int(value))
+    if isinstance(value, float):
+        return "nan" if math.isnan(value) else repr(value)
+    return str(value)
+
+
+def rows_to_csv(rows: Sequence[dict]) -> str:
+    """CSV text with exact, platform-independent number formatting."""
+    if not rows:
+        return ""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    columns = list(rows[0])
+    writer.writerow(columns)
+    for r in rows:
+        writer.writerow([_fmt(r[c]) for c in columns])
+    return buf.getvalue()
+
+
+def write_outputs(out: Path, rows: Sequence[dict], timings: Sequence[dict],
+                  report: bool = True) -> dict:
+    """Write episodes.csv, timings.csv, summary.json (and report.md, pareto.png)."""
+    from sim_harness.report import summarize, write_report
+
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "episodes.csv").write_text(rows_to_csv(rows))
+    (out / "timings.csv").write_text(rows_to_csv(timings))
+    summary = summarize(rows)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
+    if report:
+        write_report(out, summary, timings)
+    return summary
+
+
+__all__ = ["BACKENDS", "STAGES", "build_settings", "rows_to_csv", "run_sweep", "write_outputs"]

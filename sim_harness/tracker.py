@@ -1,0 +1,227 @@
+"""Constant-velocity Kalman tracker: pure predict/update/associate plus a thin wrapper.
+
+State per track: ``[x, y, vx, vy]`` in the road frame (DESIGN.md orientation) in
+[m, m, m/s, m/s], covariance (4, 4). Detections measure the position with their own
+reported (x, y) covariance as measurement noise; extents and heading are carried from
+the last associated detection with its covariance. The pure functions take batches
+(struct of arrays) and return new arrays; :class:`Tracker` keeps the arrays between
+frames and handles birth and death.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from sim_harness.config import TrackerConfig
+
+H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]])
+
+
+def cv_matrices(dt: float, process_noise: float) -> tuple[np.ndarray, np.ndarray]:
+    """Transition ``F`` and process noise ``Q`` of the constant-velocity model.
+
+    ``Q`` is that of a continuous white-noise acceleration of spectral density
+    ``process_noise`` [m^2/s^3] per axis (the model of ``uncertain_objects.predict``).
+
+    Parameters
+    ----------
+    dt : time step [s].
+    """
+    if not (dt >= 0):
+        raise ValueError(f"dt must be >= 0, got {dt!r}")
+    F = np.eye(4)
+    F[0, 2] = F[1, 3] = dt
+    q = process_noise
+    blk = q * np.array([[dt ** 3 / 3, dt ** 2 / 2], [dt ** 2 / 2, dt]])
+    Q = np.zeros((4, 4))
+    Q[np.ix_([0, 2], [0, 2])] = blk
+    Q[np.ix_([1, 3], [1, 3])] = blk
+    return F, Q
+
+
+def kf_predict(x: np.ndarray, P: np.ndarray, dt: float,
+               process_noise: float) -> tuple[np.ndarray, np.ndarray]:
+    """Predict states (N, 4) and covariances (N, 4, 4) ``dt`` seconds ahead."""
+    F, Q = cv_matrices(dt, process_noise)
+    return x @ F.T, F @ P @ F.T + Q
+
+
+def kf_update(x: np.ndarray, P: np.ndarray, z: np.ndarray,
+              R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Update states (N, 4), covariances (N, 4, 4) with positions z (N, 2), noise R (N, 2, 2).
+
+    Joseph form, so the covariance stays symmetric positive semi-definite.
+    """
+    S = P[:, :2, :2] + R
+    K = np.linalg.solve(S, P[:, :2, :]).transpose(0, 2, 1)  # P H' S^-1, S symmetric
+    innov = z - x[:, :2]
+    x_new = x + np.einsum("nij,nj->ni", K, innov)
+    IKH = np.eye(4)[None] - K @ H[None]
+    P_new = IKH @ P @ IKH.transpose(0, 2, 1) + K @ R @ K.transpose(0, 2, 1)
+    return x_new, 0.5 * (P_new + P_new.transpose(0, 2, 1))
+
+
+def mahalanobis2(x: np.ndarray, P: np.ndarray, z: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Squared Mahalanobis distances (T, D) of detections z (D, 2) to tracks x (T, 4).
+
+    The innovation covariance of pair (t, d) is ``P_t[:2, :2] + R_d``.
+    """
+    S = P[:, None, :2, :2] + R[None, :, :, :]
+    d = z[None, :, :] - x[:, None, :2]
+    return np.einsum("tdi,tdi->td", d, np.linalg.solve(S, d[..., None])[..., 0])
+
+
+def associate(cost: np.ndarray, gate: float) -> tuple[np.ndarray, np.ndarray]:
+    """Hungarian assignment of tracks (rows) to detections (columns) under a gate.
+
+    Returns the matched (track, detection) index arrays; pairs with ``cost > gate``
+    are never matched.
+    """
+    if cost.size == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    big = gate * 1e3 + 1.0
+    rows, cols = linear_sum_assignment(np.where(cost <= gate, cost, big))
+    keep = cost[rows, cols] <= gate
+    return rows[keep].astype(np.int64), cols[keep].astype(np.int64)
+
+
+def birth(z: np.ndarray, R: np.ndarray, velocity_prior: np.ndarray,
+          speed_std: float) -> tuple[np.ndarray, np.ndarray]:
+    """Initial states and covariances of tracks born from detections z (N, 2), R (N, 2, 2)."""
+    n = z.shape[0]
+    x = np.concatenate([z, np.broadcast_to(velocity_prior, (n, 2))], axis=1)
+    P = np.zeros((n, 4, 4))
+    P[:, :2, :2] = R
+    P[:, 2, 2] = speed_std ** 2
+    P[:, 3, 3] = min(speed_std, 1.0) ** 2  # highway traffic moves along the road
+    return x, P
+
+
+@dataclass
+class Tracks:
+    """Struct-of-arrays track table.
+
+    Attributes
+    ----------
+    ids : (T,) track ids. x : (T, 4) states. P : (T, 4, 4) covariances.
+    shape_mean : (T, 4) [log l, log w, sin 2phi, cos 2phi] of the last detection.
+    shape_cov : (T, 4, 4) its covariance. misses : (T,) frames since the last hit.
+    hits : (T,) number of hits. truth : (T,) id of the true object of the last
+    detection (-1: a false positive), used by metrics only.
+    """
+
+    ids: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    x: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    P: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
+    shape_mean: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    shape_cov: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
+    misses: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    hits: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    truth: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+
+    def __len__(self) -> int:
+        return int(self.ids.size)
+
+    def select(self, idx) -> Tracks:
+        return Tracks(*(getattr(self, f)[idx] for f in _FIELDS))
+
+    @staticmethod
+    def concat(a: Tracks, b: Tracks) -> Tracks:
+        return Tracks(*(np.concatenate([getattr(a, f), getattr(b, f)]) for f in _FIELDS))
+
+    def box_params(self) -> tuple[np.ndarray, np.ndarray]:
+        """Mean (T, 6) and covariance (T, 6, 6) of each track's box now.
+
+        The (x, y) block is the filter's; the shape block is the last detection's.
+        """
+        n = len(self)
+        mean = np.concatenate([self.x[:, :2], self.shape_mean], axis=1)
+        cov = np.zeros((n, 6, 6))
+        cov[:, :2, :2] = self.P[:, :2, :2]
+        cov[:, 2:, 2:] = self.shape_cov
+        return mean, cov
+
+
+_FIELDS = ("ids", "x", "P", "shape_mean", "shape_cov", "misses", "hits", "truth")
+
+
+def tracker_step(tracks: Tracks, det_mean: np.ndarray, det_cov: np.ndarray,
+                 det_truth: np.ndarray, dt: float, cfg: TrackerConfig,
+                 velocity_prior: np.ndarray, next_id: int) -> tuple[Tracks, int]:
+    """One frame: predict, gate and associate, update, birth, death (pure).
+
+    Parameters
+    ----------
+    tracks : the table after the previous frame.
+    det_mean : (D, 6) detections, det_cov : (D, 6, 6), det_truth : (D,) truth ids.
+    dt : time since the previous frame [s].
+    velocity_prior : (2,) initial velocity of new tracks [m/s].
+    next_id : the id the next new track gets.
+
+    Returns
+    -------
+    tracks, next_id
+    """
+    x, P = kf_predict(tracks.x, tracks.P, dt, cfg.process_noise)
+    tr = Tracks(tracks.ids.copy(), x, P, tracks.shape_mean.copy(), tracks.shape_cov.copy(),
+                tracks.misses + 1, tracks.hits.copy(), tracks.truth.copy())
+    z, R = det_mean[:, :2], det_cov[:, :2, :2]
+    rows, cols = associate(mahalanobis2(tr.x, tr.P, z, R), cfg.gate_chi2)
+    if rows.size:
+        xu, Pu = kf_update(tr.x[rows], tr.P[rows], z[cols], R[cols])
+        tr.x[rows], tr.P[rows] = xu, Pu
+        tr.shape_mean[rows] = det_mean[cols, 2:]
+        tr.shape_cov[rows] = det_cov[cols, 2:, 2:]
+        tr.misses[rows] = 0
+        tr.hits[rows] += 1
+        tr.truth[rows] = det_truth[cols]
+    alive = tr.select(tr.misses <= cfg.max_misses)
+    new = np.setdiff1d(np.arange(det_mean.shape[0]), cols)
+    if new.size:
+        bx, bP = birth(z[new], R[new], velocity_prior, cfg.birth_speed_std)
+        born = Tracks(np.arange(next_id, next_id + new.size, dtype=np.int64), bx, bP,
+                      det_mean[new, 2:].copy(), det_cov[new, 2:, 2:].copy(),
+                      np.zeros(new.size, dtype=np.int64), np.ones(new.size, dtype=np.int64),
+                      det_truth[new].astype(np.int64))
+        alive = Tracks.concat(alive, born)
+        next_id += int(new.size)
+    return alive, next_id
+
+
+class Tracker:
+    """Stateful wrapper around :func:`tracker_step`.
+
+    Examples
+    --------
+    >>> tracker = Tracker(TrackerConfig())
+    >>> tracks = tracker.step(np.zeros((0, 6)), np.zeros((0, 6, 6)), np.zeros(0, int), 0.2)
+    >>> len(tracks)
+    0
+    """
+
+    def __init__(self, cfg: TrackerConfig) -> None:
+        self.cfg = cfg
+        self.tracks = Tracks()
+        self.next_id = 0
+        self.velocity_prior = np.zeros(2)
+
+    def step(self, det_mean: np.ndarray, det_cov: np.ndarray, det_truth: np.ndarray,
+             dt: float) -> Tracks:
+        """Advance by ``dt`` [s] and take one frame of detections; returns the tracks."""
+        det_mean = np.asarray(det_mean, dtype=np.float64).reshape(-1, 6)
+        det_cov = np.asarray(det_cov, dtype=np.float64).reshape(-1, 6, 6)
+        det_truth = np.asarray(det_truth, dtype=np.int64).reshape(-1)
+        if not (det_mean.shape[0] == det_cov.shape[0] == det_truth.shape[0]):
+            raise ValueError(f"detections disagree in length: mean {det_mean.shape}, "
+                             f"cov {det_cov.shape}, truth {det_truth.shape}")
+        self.tracks, self.next_id = tracker_step(self.tracks, det_mean, det_cov, det_truth,
+                                                 dt, self.cfg, self.velocity_prior,
+                                                 self.next_id)
+        return self.tracks
+
+    def reset(self) -> None:
+        """Drop every track (ids keep counting up)."""
+        self.tracks = Tracks()
