@@ -75,7 +75,7 @@ def as_polygon(obj: object, name: str = "polygon") -> np.ndarray:
     Examples
     --------
     >>> as_polygon([[0, 0], [0, 1], [1, 1], [1, 0]]).tolist()  # clockwise in, CCW out
-    [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
+    [[1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.0, 0.0]]
     """
     vertices = getattr(obj, "vertices", None)
     if vertices is not None and not callable(vertices):

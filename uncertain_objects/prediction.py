@@ -1,5 +1,226 @@
-"""Placeholder: replaced by its implementation (issue 2)."""
+"""Constant-velocity prediction of uncertain objects from a tracker's state covariance.
+
+A tracker holds each object's state ``[x, y, vx, vy]`` (sensor frame, [m], [m/s]) with a
+full 4x4 covariance P, cross terms included. Over a time ``dt`` the constant-velocity
+model gives ``z' = F z + w`` with
+
+    F = [[I, dt I], [0, I]],    Q = q [[dt^3/3 I, dt^2/2 I], [dt^2/2 I, dt I]],
+
+Q the covariance of a continuous white-noise acceleration of spectral density ``q``
+[m^2/s^3] per axis (filterpy's ``Q_continuous_white_noise``), so ``P' = F P F^T + Q``.
+
+The predicted object is the box moved to ``(x + vx dt, y + vy dt)`` whose x-y covariance
+is the top-left 2x2 block of P'. Extents and heading keep their mean and covariance
+(a constant-velocity model does not turn or resize). Cross covariances between position
+and the other parameters s = [log l, log w, sin 2phi, cos 2phi] follow from a linear
+Gaussian model with these assumptions:
+
+1. The tracker's position covariance ``Pxx`` supersedes the box's own ``P0``; the box's
+   position-to-s cross covariance C is carried over with its whitened correlation kept,
+   ``C0 = Pxx^(1/2) P0^(-1/2) C`` (so ``C0 = C`` when the two agree, the usual case of a
+   box built from the tracker's estimate);
+2. s depends on the state only through the position: ``s = s_mean + B (x - x_mean) + e``
+   with ``B = C0^T Pxx^-1`` and e independent of position, velocity and process noise
+   (velocity and shape are correlated only through position).
+
+Then ``Cov(x', s) = (Pxx + dt Pvx) Pxx^-1 C0`` and the predicted 6x6 covariance is
+positive semi-definite for any valid inputs (it is the covariance of a linear map of a
+Gaussian). Pseudo-inverses and symmetric square roots serve singular blocks.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from uncertain_objects._validate import check_finite
+from uncertain_objects.boxes import UncertainBox, UncertainBoxes
+
+# Relative eigenvalue floor for pseudo-inverse square roots.
+_EIG_RTOL = 1e-12
+# Relative tolerance for symmetry and semi-definiteness of state_cov.
+_PSD_RTOL = 1e-9
 
 
-def predict(*a, **k):
-    raise NotImplementedError("predict")
+def _check_scalar(name: str, value: object) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    if not np.isfinite(v) or v < 0:
+        raise ValueError(f"{name} must be finite and non-negative, got {value!r}")
+    return v
+
+
+def transition(dt: float, process_noise: float) -> tuple[np.ndarray, np.ndarray]:
+    """Constant-velocity transition F and process noise Q for ``[x, y, vx, vy]``.
+
+    Parameters
+    ----------
+    dt : float
+        Prediction time [s], >= 0.
+    process_noise : float
+        Spectral density q of the white-noise acceleration per axis [m^2/s^3], >= 0.
+
+    Returns
+    -------
+    F, Q : numpy.ndarray, shape (4, 4)
+
+    Examples
+    --------
+    >>> F, Q = transition(2.0, 3.0)
+    >>> [float(F[0, 2]), float(Q[0, 0]), float(Q[0, 2]), float(Q[2, 2])]
+    [2.0, 8.0, 6.0, 6.0]
+    """
+    dt = _check_scalar("dt", dt)
+    q = _check_scalar("process_noise", process_noise)
+    eye = np.eye(2)
+    F = np.block([[eye, dt * eye], [np.zeros((2, 2)), eye]])
+    Q = q * np.block([[dt**3 / 3 * eye, dt**2 / 2 * eye], [dt**2 / 2 * eye, dt * eye]])
+    return F, Q
+
+
+def _check_state_cov(state_cov: object, n: int) -> np.ndarray:
+    try:
+        P = np.asarray(state_cov, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"state_cov must be numeric, got {state_cov!r}") from None
+    if P.shape == (4, 4):
+        P = np.broadcast_to(P, (n, 4, 4))
+    if P.shape != (n, 4, 4):
+        raise ValueError(f"state_cov must have shape (4, 4) or ({n}, 4, 4), got shape {P.shape}")
+    P = check_finite("state_cov", P)
+    scale = np.maximum(np.abs(P).max(axis=(1, 2), initial=0.0), 1e-300)
+    asym = np.abs(P - np.swapaxes(P, 1, 2)).max(axis=(1, 2), initial=0.0)
+    if (asym > _PSD_RTOL * scale).any():
+        i = int(np.argmax(asym > _PSD_RTOL * scale))
+        raise ValueError(f"state_cov must be symmetric, got asymmetry {asym[i]!r} in object {i}")
+    P = 0.5 * (P + np.swapaxes(P, 1, 2))
+    if n:
+        low = np.linalg.eigvalsh(P)[:, 0]
+        if (low < -_PSD_RTOL * scale).any():
+            i = int(np.argmax(low < -_PSD_RTOL * scale))
+            raise ValueError(
+                f"state_cov must be positive semi-definite, got eigenvalue {low[i]!r} "
+                f"in object {i}"
+            )
+    return P
+
+
+def _sqrt_and_pinv_sqrt(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Symmetric square root and pseudo-inverse square root of PSD matrices (..., d, d)."""
+    w, V = np.linalg.eigh(A)
+    floor = _EIG_RTOL * np.maximum(np.abs(w).max(axis=-1, keepdims=True), 1e-300)
+    pos = w > floor
+    sq = np.where(pos, np.sqrt(np.clip(w, 0.0, None)), 0.0)
+    inv = np.where(pos, 1.0 / np.where(pos, sq, 1.0), 0.0)
+    Vt = np.swapaxes(V, -1, -2)
+    return (V * sq[..., None, :]) @ Vt, (V * inv[..., None, :]) @ Vt
+
+
+def predict_arrays(mean: np.ndarray, cov: np.ndarray, state_cov: np.ndarray,
+                   velocity: np.ndarray, dt: float,
+                   process_noise: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Array form of :func:`predict` for N objects.
+
+    Parameters
+    ----------
+    mean : (N, 6), cov : (N, 6, 6)
+        The boxes' parameter means and covariances.
+    state_cov : (N, 4, 4)
+        Tracker covariances of ``[x, y, vx, vy]`` (validated PSD).
+    velocity : (N, 2)
+        Mean velocities [m/s], sensor frame.
+    dt, process_noise : float
+        See :func:`transition`.
+
+    Returns
+    -------
+    mean (N, 6), cov (N, 6, 6), state_cov (N, 4, 4) after dt.
+    """
+    F, Q = transition(dt, process_noise)
+    P = state_cov
+    P_new = F @ P @ F.T + Q
+    m = np.array(mean, dtype=np.float64, copy=True)
+    m[:, :2] += dt * velocity
+    P0 = cov[:, :2, :2]
+    C = cov[:, :2, 2:]
+    Pxx = P[:, :2, :2]
+    sq_x, _ = _sqrt_and_pinv_sqrt(Pxx)
+    _, isq_0 = _sqrt_and_pinv_sqrt(P0)
+    C0 = sq_x @ isq_0 @ C
+    _, isq_x = _sqrt_and_pinv_sqrt(Pxx)
+    Pxx_pinv = isq_x @ isq_x
+    cross = (Pxx + dt * P[:, 2:, :2]) @ Pxx_pinv @ C0
+    c = np.array(cov, dtype=np.float64, copy=True)
+    c[:, :2, :2] = P_new[:, :2, :2]
+    c[:, :2, 2:] = cross
+    c[:, 2:, :2] = np.swapaxes(cross, 1, 2)
+    return m, c, P_new
+
+
+def predict(box: UncertainBox | UncertainBoxes, state_cov: np.ndarray, dt: float,
+            process_noise: float = 0.0, *, velocity: np.ndarray) -> UncertainBox | UncertainBoxes:
+    """Predict an uncertain object forward under constant velocity.
+
+    Parameters
+    ----------
+    box : UncertainBox or UncertainBoxes
+        The object(s) now, sensor frame.
+    state_cov : array_like, shape (4, 4), or (N, 4, 4) for a batch
+        The tracker's covariance of ``[x, y, vx, vy]`` [m, m, m/s, m/s], cross terms
+        included; a single (4, 4) matrix is shared by all boxes of a batch.
+    dt : float
+        Prediction time [s], >= 0.
+    process_noise : float
+        Spectral density of the white-noise acceleration per axis [m^2/s^3], >= 0.
+    velocity : array_like, shape (2,), or (N, 2) for a batch
+        The tracker's mean velocity ``[vx, vy]`` [m/s] (keyword only: the box itself
+        carries no velocity).
+
+    Returns
+    -------
+    UncertainBox or UncertainBoxes
+        The predicted object(s) (see the module docstring for the model). Label, score
+        and class probabilities are kept; the epistemic/aleatoric split is not carried
+        over (the position part now comes from the tracker).
+
+    Examples
+    --------
+    >>> b = UncertainBox([0, 0, np.log(4), np.log(2), 0, 1], var=[0.1, 0.1, 0, 0, 0, 0])
+    >>> P = np.diag([0.1, 0.1, 1.0, 1.0])
+    >>> b2 = predict(b, P, 2.0, 0.0, velocity=[10.0, 0.0])
+    >>> b2.x, round(float(b2.cov[0, 0]), 6)
+    (20.0, 4.1)
+    """
+    single = isinstance(box, UncertainBox)
+    if single:
+        boxes = UncertainBoxes.from_list([box])
+    elif isinstance(box, UncertainBoxes):
+        boxes = box
+    else:
+        raise ValueError(f"box must be an UncertainBox or UncertainBoxes, got {type(box).__name__}")
+    n = len(boxes)
+    P = _check_state_cov(state_cov, n)
+    try:
+        vel = np.asarray(velocity, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"velocity must be numeric, got {velocity!r}") from None
+    if vel.shape == (2,):
+        vel = np.broadcast_to(vel, (n, 2))
+    if vel.shape != (n, 2):
+        raise ValueError(f"velocity must have shape (2,) or ({n}, 2), got shape {vel.shape}")
+    vel = check_finite("velocity", vel)
+    mean, cov, _ = predict_arrays(boxes.mean, boxes.cov, P, vel, dt, process_noise)
+    out = UncertainBoxes(mean, cov=cov, labels=boxes.labels, scores=boxes.scores,
+                         class_probs=boxes.class_probs)
+    return out[0] if single else out
+
+
+def predict_state_cov(state_cov: np.ndarray, dt: float, process_noise: float = 0.0) -> np.ndarray:
+    """The tracker's covariance after dt: ``F P F^T + Q``, (4, 4) or (N, 4, 4)."""
+    P = np.asarray(state_cov, dtype=np.float64)
+    single = P.shape == (4, 4)
+    P = _check_state_cov(P[None] if single else P, 1 if single or P.ndim != 3 else len(P))
+    F, Q = transition(dt, process_noise)
+    out = F @ P @ F.T + Q
+    return out[0] if single else out
