@@ -1,8 +1,9 @@
-"""Time the rotated BEV IoU matrix against a shapely loop, in one run.
+"""Time the rotated BEV IoU matrix (500 x 500) against shapely, in one run.
 
-Run: ``python benchmarks/bench_bev_iou.py``. Prints a table of wall times and the
-ratio, for a sparse scene (boxes spread over a 50 m x 50 m area, as in a KITTI frame)
-and a dense one (every pair close enough to be clipped).
+Run: ``python benchmarks/bench_bev_iou.py``. Prints wall times and ratios against a
+shapely loop over pairs and against shapely's vectorised intersection, for a sparse
+scene (boxes spread over a 50 m x 50 m area, as in a KITTI frame) and a dense one
+(every pair close enough to be clipped).
 """
 
 from __future__ import annotations
@@ -32,6 +33,13 @@ def _shapely_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+def _shapely_vectorised(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    pa = shapely.polygons(bev_corners(a))[:, None]
+    pb = shapely.polygons(bev_corners(b))[None, :]
+    inter = shapely.area(shapely.intersection(pa, pb))
+    return inter / (shapely.area(pa) + shapely.area(pb) - inter)
+
+
 def _best_of(fn, repeats: int) -> float:
     best = np.inf
     for _ in range(repeats):
@@ -44,17 +52,19 @@ def _best_of(fn, repeats: int) -> float:
 def main() -> None:
     rng = np.random.default_rng(0)
     n = 500
-    print(f"{'scene':<8} {'pairs':>8} {'clipped':>8} {'numpy [s]':>10} {'shapely [s]':>12} "
-          f"{'ratio':>7} {'max |diff|':>11}")
+    print(f"{'scene':<8} {'pairs':>8} {'clipped':>8} {'numpy [s]':>10} {'loop [s]':>9} "
+          f"{'ratio':>6} {'vec [s]':>8} {'ratio':>6} {'max |diff|':>11}")
     for name, spread in (("sparse", 50.0), ("dense", 3.0)):
         a, b = _boxes(rng, n, spread), _boxes(rng, n, spread)
         ours = bev_iou(a, b)
         ref = _shapely_matrix(a, b)
         t_np = _best_of(lambda a=a, b=b: bev_iou(a, b), 3)
         t_sh = _best_of(lambda a=a, b=b: _shapely_matrix(a, b), 1)
+        t_vec = _best_of(lambda a=a, b=b: _shapely_vectorised(a, b), 1)
         clipped = int((ref > 0).sum())
-        print(f"{name:<8} {n * n:>8} {clipped:>8} {t_np:>10.3f} {t_sh:>12.3f} "
-              f"{t_sh / t_np:>7.1f} {np.abs(ours - ref).max():>11.1e}")
+        print(f"{name:<8} {n * n:>8} {clipped:>8} {t_np:>10.3f} {t_sh:>9.3f} "
+              f"{t_sh / t_np:>6.1f} {t_vec:>8.3f} {t_vec / t_np:>6.1f} "
+              f"{np.abs(ours - ref).max():>11.1e}")
 
 
 if __name__ == "__main__":

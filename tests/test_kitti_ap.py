@@ -415,3 +415,30 @@ def test_bad_input():
         evaluate(gt, gt)
     with pytest.raises(ValueError, match="calibs"):
         evaluate(gt, perfect(gt), [Calib.kitti_default()])
+
+
+def test_real_fixture_frames(tmp_path):
+    """The two real KITTI frames, their labels returned as predictions."""
+    import shutil
+    from pathlib import Path
+
+    from detector.kitti import read_labels
+    src = Path(__file__).parent / "data" / "kitti"
+    root, pred = tmp_path / "kitti", tmp_path / "pred"
+    for sub in ("label_2", "calib"):
+        shutil.copytree(src / "training" / sub, root / "training" / sub)
+    write_imageset(root, "val", ["000000", "000001"])
+    pred.mkdir()
+    for fid in ("000000", "000001"):
+        labels = read_labels(root / "training" / "label_2" / f"{fid}.txt")
+        write_labels(pred / f"{fid}.txt", [
+            Object3D(o.type, o.truncated, o.occluded, o.alpha, o.bbox, o.dimensions,
+                     o.location, o.rotation_y, score=0.9) for o in labels
+            if o.type != "DontCare"])
+    res = evaluate_folder(root, pred, split="val")
+    # The pedestrian of frame 0 (165 px, visible) is the only counted object: N = 1,
+    # one threshold of precision 1 -> AP11 = 1/11, AP40 = 0. The car of frame 1 is
+    # 21.6 px high (ignored at every level), the cyclist's occlusion is 3 (ignored).
+    assert_all(res, 100.0 / 11.0, 0.0, cls="Pedestrian")
+    assert_all(res, 0.0, 0.0, cls="Car")
+    assert_all(res, 0.0, 0.0, cls="Cyclist")
