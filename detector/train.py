@@ -1,0 +1,323 @@
+"""Training: Adam, cosine learning rate 5e-4 -> 1e-6, validation BEV AP with early
+stopping, atomic checkpoints (GridSpec and configuration inside) and resume.
+
+Data: a KITTI-layout root (``ImageSets/train.txt``, ``ImageSets/val.txt``). Grid maps
+are built on the fly from the points after augmentation (a random rotation about the
+sensor's z axis and a random mirror y -> -y), then a random crop of the map is used
+(the network is fully convolutional; crops cut the cost per step). Classes: Car,
+Pedestrian, Cyclist; other labels are left out.
+
+Outputs in ``OUT``: ``last.pt`` (every few minutes and at each validation, with the
+optimizer, schedule and RNG state for ``--resume``), ``best.pt`` (best validation
+mAP), ``log.json`` (every logged step and validation), ``curves.png``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from detector.checkpoint import read_checkpoint, save_checkpoint
+from detector.model.anchors import CLASSES
+from detector.model.configs import get_config
+from detector.model.detector import GridBatch, GridGeometry, TwoStageDetector
+from detector.model.objective import compute_losses
+
+__all__ = ["TrainSettings", "train", "augment", "frame_targets", "validate"]
+
+
+@dataclass
+class TrainSettings:
+    """Training settings (all stored in the log).
+
+    data, out : dataset root and run folder. config : registry key.
+    epochs : passes over the train split; batch_size : frames per step.
+    lr, lr_min : cosine schedule from lr to lr_min over all steps.
+    crop : crop side [cells] (multiple of 8; 0 = whole map).
+    rotation : augmentation rotation range +-rotation [rad]; flip : mirror probability.
+    val_every : steps between validations; val_frames : val frames used (0 = all).
+    patience : validations without improvement before stopping.
+    checkpoint_every : seconds between checkpoints.
+    max_minutes : stop (checkpointed, resumable) after this wall time (0 = no limit).
+    init : checkpoint to start from (fine-tuning from the baseline).
+    """
+
+    data: str
+    out: str
+    config: str = "baseline"
+    epochs: int = 20
+    batch_size: int = 2
+    lr: float = 5e-4
+    lr_min: float = 1e-6
+    crop: int = 192
+    rotation: float = math.pi / 4
+    flip: float = 0.5
+    val_every: int = 500
+    val_frames: int = 100
+    patience: int = 6
+    checkpoint_every: float = 180.0
+    max_minutes: float = 0.0
+    init: str | None = None
+    seed: int = 0
+    device: str = "cpu"
+    threads: int = 1
+    width: int = 64
+    log_every: int = 20
+    progress: bool = True
+
+    def __post_init__(self):
+        get_config(self.config)
+        for name in ("epochs", "batch_size", "val_every", "log_every"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)!r}")
+        if self.crop < 0 or self.crop % 8:
+            raise ValueError(f"crop must be 0 or a positive multiple of 8, got {self.crop!r}")
+        if not 0 < self.lr_min <= self.lr:
+            raise ValueError(f"need 0 < lr_min <= lr, got lr={self.lr}, lr_min={self.lr_min}")
+
+
+def augment(points: np.ndarray, boxes: np.ndarray, angle: float, flip: bool
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Rotate points (N, 4) and boxes (G, 5) ``[x, y, l, w, yaw]`` by ``angle`` [rad]
+    about the sensor's z axis, after mirroring y -> -y when ``flip``."""
+    p, b = points.copy(), boxes.copy()
+    if flip:
+        p[:, 1] = -p[:, 1]
+        b[:, 1], b[:, 4] = -b[:, 1], -b[:, 4]
+    c, s = math.cos(angle), math.sin(angle)
+    x, y = p[:, 0].copy(), p[:, 1].copy()
+    p[:, 0], p[:, 1] = c * x - s * y, s * x + c * y
+    bx, by = b[:, 0].copy(), b[:, 1].copy()
+    b[:, 0], b[:, 1] = c * bx - s * by, s * bx + c * by
+    b[:, 4] = b[:, 4] + angle
+    return p, b
+
+
+def frame_targets(frame) -> tuple[np.ndarray, np.ndarray]:
+    """Boxes (G, 5) ``[x, y, l, w, yaw]`` (velodyne frame) and class indices (G,)."""
+    boxes7, types = frame.velo_boxes(types=CLASSES)
+    labels = np.array([CLASSES.index(t) for t in types], dtype=np.int64)
+    return np.asarray(boxes7, dtype=np.float64).reshape(-1, 7)[:, [0, 1, 3, 4, 6]], labels
+
+
+def _in_window(boxes: np.ndarray, x0: float, x1: float, y0: float, y1: float) -> np.ndarray:
+    return (boxes[:, 0] >= x0) & (boxes[:, 0] < x1) & (boxes[:, 1] >= y0) & (boxes[:, 1] < y1)
+
+
+def _sample(ds, index: int, spec, st: TrainSettings, rng: np.random.Generator):
+    from detector.gridmap import build_gridmap
+
+    frame = ds[index]
+    boxes, labels = frame_targets(frame)
+    pts, boxes = augment(frame.points, boxes, rng.uniform(-st.rotation, st.rotation),
+                         bool(rng.random() < st.flip))
+    grid = build_gridmap(pts, spec)
+    h, w = spec.shape
+    r0 = c0 = 0
+    if st.crop and st.crop < min(h, w):
+        r0 = 8 * int(rng.integers(0, (h - st.crop) // 8 + 1))
+        c0 = 8 * int(rng.integers(0, (w - st.crop) // 8 + 1))
+        grid = grid[:, r0:r0 + st.crop, c0:c0 + st.crop]
+    hh, ww = grid.shape[1:]
+    cell = spec.cell_size
+    x0, y0 = spec.x_range[0] + r0 * cell, spec.y_range[0] + c0 * cell
+    keep = _in_window(boxes, x0, x0 + hh * cell, y0, y0 + ww * cell)
+    boxes = boxes[keep] - np.array([r0 * cell, c0 * cell, 0, 0, 0])
+    return grid, boxes, labels[keep]
+
+
+def _batch(ds, indices, spec, st: TrainSettings, rngs, device) -> GridBatch:
+    items = [_sample(ds, int(i), spec, st, r) for i, r in zip(indices, rngs)]
+    grid = torch.from_numpy(np.stack([it[0] for it in items])).to(device)
+    boxes = [torch.as_tensor(it[1], dtype=torch.float32, device=device) for it in items]
+    labels = [torch.as_tensor(it[2], dtype=torch.long, device=device) for it in items]
+    return GridBatch(grid, boxes, labels,
+                     GridGeometry(spec.x_range[0], spec.y_range[0], spec.cell_size))
+
+
+def validate(model: TwoStageDetector, ds, spec, frames: int = 0) -> dict:
+    """Deterministic pass over (the first ``frames`` of) a split -> BEV AP dict with
+    ``"mAP"`` (mean moderate AP40 over Car, Pedestrian, Cyclist) and per-class AP40."""
+    from detector.evaluation.kitti_ap import evaluate
+    from detector.gridmap import build_gridmap
+    from detector.inference import run_inference
+    from detector.predictions import detections_to_objects
+
+    n = len(ds) if frames <= 0 else min(frames, len(ds))
+    geo = GridGeometry(spec.x_range[0], spec.y_range[0], spec.cell_size)
+    gt, dt, calibs = [], [], []
+    device = next(model.parameters()).device
+    for i in range(n):
+        frame = ds[i]
+        grid = torch.from_numpy(build_gridmap(frame.points, spec))[None].to(device)
+        det = run_inference(model, grid, geo, 1, "deterministic")
+        gt.append(frame.objects)
+        dt.append(detections_to_objects(det, frame.calib, spec.ground_z))
+        calibs.append(frame.calib)
+    res = evaluate(gt, dt, calibs)
+    out = {f"{c}_moderate_ap40": float(res[c]["moderate"]["ap40"]) for c in CLASSES}
+    out["mAP"] = float(np.mean(list(out.values())))
+    model.train()
+    return out
+
+
+def _load_init(model: TwoStageDetector, path) -> list[str]:
+    """Copy every tensor of a checkpoint whose name and shape fit; returns the names of
+    the model's tensors left at their initial values."""
+    state = read_checkpoint(path)["model"]
+    own = model.state_dict()
+    fit = {k: v for k, v in state.items() if k in own and own[k].shape == v.shape}
+    model.load_state_dict(fit, strict=False)
+    return sorted(set(own) - set(fit))
+
+
+def _lr_at(step: int, total: int, st: TrainSettings) -> float:
+    f = min(step / max(total, 1), 1.0)
+    return st.lr_min + 0.5 * (st.lr - st.lr_min) * (1 + math.cos(math.pi * f))
+
+
+def _write_json(path: Path, data) -> None:
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(json.dumps(data, indent=1))
+    os.replace(tmp, path)
+
+
+def _plot(path: Path, log: list[dict]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = [r for r in log if r.get("kind") == "train"]
+    vals = [r for r in log if r.get("kind") == "val"]
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    if steps:
+        ax[0].plot([r["step"] for r in steps], [r["loss"] for r in steps], label="loss")
+        ax[0].set_xlabel("step")
+        ax[0].set_ylabel("training loss")
+    for key in ("mAP", "Car_moderate_ap40", "Pedestrian_moderate_ap40",
+                "Cyclist_moderate_ap40"):
+        if vals:
+            ax[1].plot([r["step"] for r in vals], [r[key] for r in vals], marker="o", label=key)
+    ax[1].set_xlabel("step")
+    ax[1].set_ylabel("validation BEV AP40 [%]")
+    ax[1].legend(fontsize=7)
+    fig.tight_layout()
+    tmp = path.with_name(f".tmp{os.getpid()}.{path.name}")
+    fig.savefig(tmp)
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
+def train(st: TrainSettings, resume: bool = False) -> dict:
+    """Train (or resume) a run; returns the final summary (also in ``log.json``)."""
+    from tqdm import tqdm
+
+    from detector.api import resolve_device
+    from detector.dataset import KittiDataset
+    from detector.gridmap import GridSpec
+
+    torch.set_num_threads(max(1, int(st.threads)))
+    device = resolve_device(st.device)
+    out = Path(st.out)
+    out.mkdir(parents=True, exist_ok=True)
+    spec = GridSpec()
+    train_ds = KittiDataset(st.data, "train")
+    val_ds = KittiDataset(st.data, "val")
+    if len(train_ds) == 0:
+        raise ValueError(f"data: the train split of {st.data} is empty")
+    model = TwoStageDetector(st.config, len(spec.channels), width=st.width).to(device)
+    opt = torch.optim.Adam(model.parameters(), lr=st.lr)
+    steps_per_epoch = math.ceil(len(train_ds) / st.batch_size)
+    total = steps_per_epoch * st.epochs
+    state = {"step": 0, "best": -1.0, "bad": 0, "log": [], "stopped": None}
+    last = out / "last.pt"
+    if resume and last.is_file():
+        ck = read_checkpoint(last)
+        if ck["config"] != model.config.key:
+            raise ValueError(f"resume: {last} holds configuration {ck['config']!r}, "
+                             f"not {model.config.key!r}")
+        model.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["train"]["optimizer"])
+        torch.set_rng_state(ck["train"]["torch_rng"])
+        state = ck["train"]["state"]
+        state["log"].append({"kind": "resume", "step": state["step"], "time": time.time()})
+    elif st.init:
+        left = _load_init(model, st.init)
+        state["log"].append({"kind": "init", "from": str(st.init), "not_loaded": left})
+    state["settings"] = asdict(st)
+
+    def checkpoint(path=last):
+        save_checkpoint(path, model, spec.to_dict(),
+                        {"optimizer": opt.state_dict(), "torch_rng": torch.get_rng_state(),
+                         "state": state})
+        _write_json(out / "log.json", state)
+
+    model.train()
+    t_start = time.time()
+    t_ckpt = t_start
+    gen = torch.Generator().manual_seed(st.seed)
+    bar = tqdm(total=total, initial=state["step"], disable=not st.progress, mininterval=10,
+               desc=f"train {st.config}")
+    stop = None
+    run_loss = []
+    while state["step"] < total and stop is None:
+        step = state["step"]
+        epoch, pos = divmod(step, steps_per_epoch)
+        order = np.random.default_rng([st.seed, epoch]).permutation(len(train_ds))
+        idx = order[pos * st.batch_size:(pos + 1) * st.batch_size]
+        rngs = [np.random.default_rng([st.seed, epoch, int(i)]) for i in idx]
+        batch = _batch(train_ds, idx, spec, st, rngs, device)
+        lr = _lr_at(step, total, st)
+        for g in opt.param_groups:
+            g["lr"] = lr
+        terms = compute_losses(model, batch, generator=gen)
+        opt.zero_grad(set_to_none=True)
+        terms.total.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
+        opt.step()
+        state["step"] = step + 1
+        run_loss.append(terms.as_floats())
+        bar.update(1)
+        if state["step"] % st.log_every == 0:
+            rec = {k: float(np.mean([r[k] for r in run_loss])) for k in run_loss[0]}
+            rec.update(kind="train", step=state["step"], epoch=epoch, lr=lr,
+                       elapsed=time.time() - t_start)
+            state["log"].append(rec)
+            bar.set_postfix(loss=f"{rec['loss']:.3f}")
+            run_loss = []
+        if state["step"] % st.val_every == 0 or state["step"] == total:
+            if len(val_ds):
+                metrics = validate(model, val_ds, spec, st.val_frames)
+                metrics.update(kind="val", step=state["step"], elapsed=time.time() - t_start)
+                state["log"].append(metrics)
+                tqdm.write(f"step {state['step']}: validation {json.dumps(metrics)}")
+                if metrics["mAP"] > state["best"]:
+                    state["best"], state["bad"] = metrics["mAP"], 0
+                    save_checkpoint(out / "best.pt", model, spec.to_dict())
+                else:
+                    state["bad"] += 1
+                    if state["bad"] >= st.patience:
+                        stop = "early stopping"
+            checkpoint()
+            _plot(out / "curves.png", state["log"])
+            t_ckpt = time.time()
+        elif time.time() - t_ckpt > st.checkpoint_every:
+            checkpoint()
+            t_ckpt = time.time()
+        if st.max_minutes and time.time() - t_start > 60 * st.max_minutes:
+            stop = "time limit"
+    bar.close()
+    state["stopped"] = stop or "finished"
+    if not (out / "best.pt").is_file():
+        save_checkpoint(out / "best.pt", model, spec.to_dict())
+    checkpoint()
+    _plot(out / "curves.png", state["log"])
+    return {"step": state["step"], "best_mAP": state["best"], "stopped": state["stopped"]}

@@ -1,0 +1,101 @@
+"""Training pipeline on a tiny synthetic dataset: checkpoints, log, resume, fine-tuning,
+augmentation, the train and detect commands."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from detector.train import TrainSettings, augment, train
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def tiny_data(tmp_path_factory):
+    from detector.synth import generate_dataset
+
+    root = tmp_path_factory.mktemp("synth")
+    return generate_dataset(root, frames=6, seed=0, profile="mixed", fast=True, progress=False)
+
+
+def _settings(data, out, **kw):
+    base = dict(data=str(data), out=str(out), epochs=1, batch_size=2, crop=64, val_every=2,
+                val_frames=1, width=16, progress=False, checkpoint_every=1e9)
+    base.update(kw)
+    return TrainSettings(**base)
+
+
+def test_augment_rotates_and_mirrors_about_the_sensor():
+    pts = np.array([[1.0, 0.0, 0.5, 0.2]])
+    boxes = np.array([[2.0, 1.0, 4.0, 2.0, 0.3]])
+    p, b = augment(pts, boxes, math.pi / 2, flip=False)
+    np.testing.assert_allclose(p, [[0.0, 1.0, 0.5, 0.2]], atol=1e-12)
+    np.testing.assert_allclose(b, [[-1.0, 2.0, 4.0, 2.0, 0.3 + math.pi / 2]], atol=1e-12)
+    p, b = augment(pts, boxes, 0.0, flip=True)
+    np.testing.assert_allclose(b, [[2.0, -1.0, 4.0, 2.0, -0.3]], atol=1e-12)
+    assert pts[0, 1] == 0.0 and boxes[0, 4] == 0.3  # inputs untouched
+
+
+def test_settings_validate():
+    with pytest.raises(ValueError, match="crop"):
+        TrainSettings(data="d", out="o", crop=100)
+    with pytest.raises(ValueError, match="config"):
+        TrainSettings(data="d", out="o", config="nope")
+
+
+def test_train_checkpoint_resume_and_finetune(tiny_data, tmp_path):
+    from detector.api import load_detector
+
+    out = tmp_path / "run"
+    s1 = train(_settings(tiny_data, out))
+    steps1 = s1["step"]
+    assert steps1 >= 2
+    for name in ("last.pt", "best.pt", "log.json", "curves.png"):
+        assert (out / name).is_file()
+    log = json.loads((out / "log.json").read_text())
+    assert any(r["kind"] == "val" and "mAP" in r for r in log["log"])
+    det = load_detector(out / "best.pt", device="cpu")
+    assert det.config.key == "baseline"
+    assert det.spec.shape == (320, 320)
+
+    s2 = train(_settings(tiny_data, out, epochs=2), resume=True)
+    assert s2["step"] == 2 * steps1
+    log = json.loads((out / "log.json").read_text())
+    assert [r["kind"] for r in log["log"]].count("resume") == 1
+
+    with pytest.raises(ValueError, match="holds configuration"):
+        train(_settings(tiny_data, out, config="aleatoric_l1"), resume=True)
+
+    ft = tmp_path / "ft"
+    train(_settings(tiny_data, ft, config="l1_dropout", init=str(out / "last.pt")))
+    init = [r for r in json.loads((ft / "log.json").read_text())["log"] if r["kind"] == "init"]
+    assert init and all("reg_logvar" in k for k in init[0]["not_loaded"])
+    assert load_detector("l1_dropout", checkpoint=ft / "last.pt").config.key == "l1_dropout"
+
+
+def test_train_and_detect_commands(tiny_data, tmp_path):
+    from uncertain_objects.cli import main
+
+    out = tmp_path / "cmd"
+    assert main(["train", "--data", str(tiny_data), "--config", "dropout_head", "--out",
+                 str(out), "--epochs", "1", "--crop", "64", "--val-every", "100",
+                 "--val-frames", "1", "--no-progress", "--device", "cpu"]) == 0
+    pred = tmp_path / "pred"
+    assert main(["detect", "--data", str(tiny_data), "--split", "val", "--model",
+                 str(out / "last.pt"), "--out", str(pred), "--T", "3", "--no-progress",
+                 "--device", "cpu"]) == 0
+    ids = (tiny_data / "ImageSets" / "val.txt").read_text().split()
+    for fid in ids:
+        side = json.loads((pred / f"{fid}.json").read_text())
+        assert side["format"] == "uncertain-objects-detections" and side["version"] == 1
+        assert side["mode"] == "batched_head" and side["T"] == 3
+        lines = (pred / f"{fid}.txt").read_text().splitlines()
+        assert len(lines) == len(side["objects"])
+        for line, obj in zip(lines, side["objects"]):
+            fields = line.split()
+            assert len(fields) == 16 and float(fields[15]) == pytest.approx(obj["score"],
+                                                                            abs=1e-3)
+            assert np.asarray(obj["cov"]).shape == (6, 6)
