@@ -347,7 +347,12 @@ def _random_scene(rng, n_frames):
     return gt, dt
 
 
-def test_matches_plain_loop_reference_on_random_scenes():
+@pytest.mark.parametrize("small_blocks", [False, True])
+def test_matches_plain_loop_reference_on_random_scenes(small_blocks, monkeypatch):
+    if small_blocks:  # many IoU chunks and matching blocks, to exercise their seams
+        from detector.evaluation import kitti_ap
+        monkeypatch.setattr(kitti_ap, "_PAIR_CHUNK", 37)
+        monkeypatch.setattr(kitti_ap, "_MAX_WORK", 2000)
     rng = np.random.default_rng(2019)
     gt, dt = _random_scene(rng, 120)
     res = evaluate(gt, dt)
@@ -403,6 +408,16 @@ def test_format_table_rows():
     gt = cars(41)
     text = format_table(evaluate(gt, perfect(gt), classes=("Car",)))
     assert text.splitlines()[2].split() == ["Car"] + ["100.00"] * 6
+
+
+def test_empty_inputs():
+    res = evaluate([], [])
+    assert_all(res, 0.0, 0.0)
+    res = evaluate([[], []], [[], []])
+    assert_all(res, 0.0, 0.0, cls="Cyclist")
+    gt = cars(50)
+    assert_all(evaluate(gt, [[] for _ in gt]), 0.0, 0.0)  # all missed
+    assert_all(evaluate([[] for _ in gt], perfect(gt)), 0.0, 0.0)  # all false
 
 
 def test_bad_input():

@@ -320,7 +320,7 @@ def _evaluate_one(gt: _Objects, dt: _Objects, pairs: _PairTable, n_frames: int, 
         df = np.where(dp >= 0, dflag[np.maximum(dp, 0)], EXCLUDED)
         sc = np.where(dp >= 0, dt.score[np.maximum(dp, 0)], -np.inf)
         blocks.append((ov, gf, df, sc))
-    scores = np.concatenate([_match(*b, min_overlap, None) for b in blocks])
+    scores = np.concatenate([np.zeros(0)] + [_match(*b, min_overlap, None) for b in blocks])
     thresholds = recall_thresholds(scores, num_valid)
     if thresholds.size == 0:
         return {"ap11": 0.0, "ap40": 0.0}
