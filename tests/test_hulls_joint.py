@@ -1,0 +1,166 @@
+"""The joint hull: coverage on the catalogue and on drawn objects, nesting, degenerate
+cases, geometry checked against closed forms."""
+
+import numpy as np
+import pytest
+from catalogue import CATALOGUE, CATALOGUE_NAMES
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from uncertain_objects.boxes import UncertainBox, UncertainBoxes, box_corners
+from uncertain_objects.hull import confidence_hull, confidence_hulls
+from uncertain_objects.hull_joint import ellipse_heading_interval
+from uncertain_objects.sampling import sample_footprints
+
+LEVELS = [0.5, 0.9, 0.95, 0.99]
+N_SAMPLES = 4000
+
+
+def coverage(hull, box, n, seed):
+    return float(hull.contains(sample_footprints(box, n, rng=seed)).mean())
+
+
+def three_se(p, n):
+    return 3.0 * np.sqrt(p * (1 - p) / n)
+
+
+@pytest.mark.parametrize("name", CATALOGUE_NAMES)
+def test_catalogue_coverage(name):
+    box = CATALOGUE[name]
+    hulls = confidence_hulls([box] * len(LEVELS), LEVELS[0])  # warm the batch path
+    for i, p in enumerate(LEVELS):
+        hull = confidence_hull(box, p)
+        cov = coverage(hull, box, N_SAMPLES, seed=100 + i)
+        assert cov >= p - three_se(p, N_SAMPLES), (name, p, cov)
+        assert np.isfinite(hull.vertices).all() and hull.area > 0
+    assert len(hulls) == len(LEVELS)
+
+
+def _drawn_box(seed, pos_scale, ext_scale, rot_scale, correlated, zero_mask):
+    rng = np.random.default_rng(seed)
+    yaw = rng.uniform(-np.pi, np.pi)
+    radius = rng.uniform(0.05, 1.3)
+    mean = np.array([rng.uniform(-50, 50), rng.uniform(-50, 50), np.log(rng.uniform(0.2, 20)),
+                     np.log(rng.uniform(0.2, 5)), radius * np.sin(2 * yaw),
+                     radius * np.cos(2 * yaw)])
+    std = np.array([pos_scale, pos_scale, ext_scale, ext_scale, rot_scale, rot_scale])
+    std = std * rng.uniform(0.2, 1.0, 6) * (1 - np.array(zero_mask))
+    if correlated:
+        a = rng.standard_normal((6, 6))
+        corr = a @ a.T + 0.5 * np.eye(6)
+        d = 1 / np.sqrt(np.diag(corr))
+        cov = corr * np.outer(d, d) * np.outer(std, std)
+        return UncertainBox(mean, cov=cov)
+    return UncertainBox(mean, var=std ** 2)
+
+
+@settings(max_examples=200, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2 ** 31 - 1), pos_scale=st.floats(0.0, 3.0),
+       ext_scale=st.floats(0.0, 0.6), rot_scale=st.floats(0.0, 0.8),
+       correlated=st.booleans(), zero_mask=st.lists(st.booleans(), min_size=6, max_size=6))
+def test_drawn_objects_coverage(seed, pos_scale, ext_scale, rot_scale, correlated, zero_mask):
+    box = _drawn_box(seed, pos_scale, ext_scale, rot_scale, correlated, zero_mask)
+    n = 1500
+    fp = sample_footprints(box, n, rng=seed)
+    hulls = confidence_hulls([box] * 4, 0.5)  # batch path, then per level below
+    assert len(hulls) == 4
+    for p in LEVELS:
+        hull = confidence_hull(box, p)
+        assert np.isfinite(hull.vertices).all()
+        assert hull.contains(fp).mean() >= p - three_se(p, n)
+
+
+def test_zero_variance_is_the_box():
+    for yaw in [0.0, 0.6, np.pi / 2, -np.pi / 2 + 1e-3, 2.9]:
+        box = UncertainBox.from_pose(3.0, -2.0, yaw, 4.5, 1.8)
+        for p in [0.01, 0.5, 0.999999]:
+            v = confidence_hull(box, p).vertices
+            assert v.shape == (4, 2)
+            # same point set as the box's corners
+            d = np.linalg.norm(v[:, None, :] - box.corners()[None], axis=-1)
+            assert d.min(axis=1).max() < 1e-9 and d.min(axis=0).max() < 1e-9
+
+
+def test_position_only_isotropic_matches_minkowski_area():
+    # zero heading/extent variance, isotropic position: H = box (+) disc of radius R
+    sigma, p = 0.5, 0.9
+    box = UncertainBox([0, 0, np.log(4.0), np.log(2.0), 0.0, 1.0],
+                       var=[sigma ** 2, sigma ** 2, 0, 0, 0, 0])
+    R = sigma * np.sqrt(-2 * np.log(1 - p ** (1 / 3)))
+    exact = 8.0 + 2 * R * (4 + 2) + np.pi * R ** 2
+    k = 64
+    hull = confidence_hull(box, p, n_directions=k)
+    # circumscribing the disc's quarter arcs by k/4 edges each scales their area by
+    # tan(pi/k) / (pi/k)
+    circ = np.pi * R ** 2 * np.tan(np.pi / k) / (np.pi / k)
+    assert hull.area == pytest.approx(8.0 + 2 * R * 6 + circ, rel=1e-9)
+    assert hull.area >= exact
+
+
+def test_heading_interval_isotropic_by_hand():
+    # heading pair N(m, s^2 I) with |m| = 0.8: the tangent half-angle is asin(r s / |m|)
+    m = np.array([[0.8 * np.cos(1.0), 0.8 * np.sin(1.0)]])
+    s, r2 = 0.1, 9.0
+    phi_c, delta = ellipse_heading_interval(m, np.eye(2)[None] * s ** 2, np.array([r2]))
+    assert phi_c[0] == pytest.approx(0.5)
+    assert delta[0] == pytest.approx(0.5 * np.arcsin(3 * s / 0.8), rel=1e-12)
+    # singular: variance only along the mean direction -> a radial segment, no spread
+    S = np.outer(m[0], m[0])[None] / 0.64 * 0.01
+    phi_c, delta = ellipse_heading_interval(m, S, np.array([r2]))
+    assert delta[0] == pytest.approx(0.0, abs=1e-7) and phi_c[0] == pytest.approx(0.5)
+    # origin inside
+    _, delta = ellipse_heading_interval(m, np.eye(2)[None], np.array([r2]))
+    assert delta[0] == pytest.approx(np.pi / 2)
+    # origin exactly on the boundary: every rotation
+    _, delta = ellipse_heading_interval(m, np.eye(2)[None] * 0.64 / r2, np.array([r2]))
+    assert delta[0] == pytest.approx(np.pi / 2)
+
+
+def test_origin_holding_heading_is_rotation_complete():
+    box = UncertainBox([1.0, 2.0, np.log(4.0), np.log(2.0), 0.05, 0.1],
+                       cov=np.diag([0, 0, 0, 0, 0.05, 0.05]))
+    hull = confidence_hull(box, 0.9)
+    yaws = np.linspace(0, np.pi, 181)
+    turned = box_corners(1.0, 2.0, yaws, 4.0, 2.0)
+    assert hull.contains(turned).all()
+    # and it is close to the disc of radius half the diagonal, not bigger than needed
+    r = 0.5 * np.hypot(4.0, 2.0)
+    assert np.pi * r ** 2 <= hull.area <= np.pi * r ** 2 / np.cos(np.pi / 64) ** 2
+    # correlated case (the ellipse path) also gives every rotation
+    cov = np.diag([0.1, 0.1, 0, 0, 0.05, 0.05])
+    cov[0, 4] = cov[4, 0] = 0.01
+    hull = confidence_hull(UncertainBox(box.mean, cov=cov), 0.9)
+    assert hull.contains(turned).all()
+
+
+def test_huge_variance_finite():
+    box = UncertainBox([0, 0, 1, 0.5, 0, 1], var=[1e12, 1e12, 1e4, 1e4, 1e6, 1e6])
+    for p in [0.5, 0.999]:
+        v = confidence_hull(box, p).vertices
+        assert np.isfinite(v).all() and confidence_hull(box, p).area > 0
+
+
+def test_nesting():
+    for name in CATALOGUE_NAMES:
+        box = CATALOGUE[name]
+        hulls = [confidence_hull(box, p) for p in [0.3, 0.5, 0.9, 0.95, 0.99, 0.9999]]
+        for small, big in zip(hulls, hulls[1:]):
+            assert np.all(big.contains(small.vertices[:, None, :])), name
+            assert big.area >= small.area - 1e-9
+
+
+def test_batch_equals_single_and_mixed_batch():
+    boxes = [CATALOGUE[n] for n in CATALOGUE_NAMES]
+    batch = confidence_hulls(UncertainBoxes.from_list(boxes), 0.9)
+    for b, h in zip(boxes, batch):
+        np.testing.assert_allclose(confidence_hull(b, 0.9).vertices, h.vertices, atol=1e-12)
+    assert confidence_hulls(UncertainBoxes(np.zeros((0, 6))), 0.9) == []
+
+
+def test_vertices_ccw_convex():
+    for name in CATALOGUE_NAMES:
+        v = confidence_hull(CATALOGUE[name], 0.95).vertices
+        e = np.roll(v, -1, axis=0) - v
+        cross = e[:, 0] * np.roll(e[:, 1], -1) - e[:, 1] * np.roll(e[:, 0], -1)
+        assert (cross >= -1e-9 * np.abs(e).max() ** 2).all(), name

@@ -1,0 +1,124 @@
+"""The ``joint`` confidence hull: a product region with proven coverage, vectorised.
+
+For level p the three parameter groups get ``p_pos = p_ext = p_rot = p^(1/3)`` (a fixed
+rule, non-decreasing in p, so the hulls nest and bisection over p is valid):
+
+- position: the Mahalanobis ellipse of (x, y) at ``chi2_2 = -2 ln(1 - p_pos)``;
+- extent: in general the box ``|log l - mu_l| <= z sigma_l``, ``|log w - mu_w| <= z
+  sigma_w`` with ``z = Phi^-1((1 + sqrt(p_ext)) / 2)`` (two slabs, each holding
+  ``sqrt(p_ext)``); when log l and log w are uncorrelated with each other and with
+  every other parameter, the one-sided bounds ``z = Phi^-1(sqrt(p_ext))`` (exact
+  product). Only the upper corner ``(l_u, w_u)`` matters: a smaller box with the same
+  centre and heading lies inside a larger one. Extents are capped at ``MAX_EXTENT``;
+- heading: in general the Mahalanobis ellipse of ``(sin 2phi, cos 2phi)`` at
+  ``-2 ln(1 - p_rot)``, whose rays from the origin span the tangent interval (solved
+  without inverting the covariance: a ray along unit d meets the ellipse iff
+  ``d' (tr(M) I - M) d <= 0`` with ``M = m m' - r^2 S``, so singular covariances need
+  no special case); the origin inside, or within ``1e-12`` relative, gives every
+  rotation. When the heading pair is uncorrelated with every other parameter, the
+  exact interval of the projected normal centred on the mean angle (its mass from the
+  bivariate normal CDF of the wedge, via Owen's T, solved by bisection) is used.
+
+All sets are symmetric and convex about the mean except the one-sided and wedge sets,
+which are used only for groups independent of the rest; by the Gaussian correlation
+inequality (Royen 2014) the product of the group probabilities is a lower bound on the
+joint one for any covariance. The hull is the Minkowski sum of the position ellipse and
+the union of the ``l_u x w_u`` box over the heading interval, circumscribed by the
+half-planes of its support function in K directions anchored at the mean heading (the
+box's face normals among them, so zero variance gives the box itself). Circumscribing
+only adds area, so coverage is kept.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.special import ndtri
+
+from uncertain_objects.heading_wedge import wedge_half_width
+from uncertain_objects.support import directions, polygon_from_support, rotating_box_support
+
+MAX_EXTENT = 1e6  # [m] cap on l_u, w_u, so huge log-variances give a finite hull
+ORIGIN_EPS = 1e-12
+DEFAULT_DIRECTIONS = 64
+
+
+def split_level(p: np.ndarray):
+    """``log(1 - p^(1/3))`` and ``1 - p^(1/6)`` for levels p (N,), without cancellation."""
+    lp = np.log(p)
+    return np.log(-np.expm1(lp / 3.0)), -np.expm1(lp / 6.0)
+
+
+def independent_groups(cov: np.ndarray):
+    """Per object: (extents independent of the rest and of each other, heading pair
+    independent of the rest), from exact zeros in the covariance (N, 6, 6)."""
+    ext = (~(cov[:, 2:4, [0, 1, 4, 5]] != 0).any(axis=(1, 2))) & (cov[:, 2, 3] == 0)
+    rot = ~(cov[:, 4:6, :4] != 0).any(axis=(1, 2))
+    return ext, rot
+
+
+def ellipse_heading_interval(m: np.ndarray, S: np.ndarray, r2: np.ndarray):
+    """Heading interval (phi_c, delta) [rad] of the rays from the origin through the
+    ellipse ``(v - m)' S^+ (v - m) <= r2`` in the (cos 2phi, sin 2phi) plane.
+
+    m (N, 2) as (cos, sin); S (N, 2, 2); r2 (N,). delta = pi/2 means every rotation.
+    """
+    M = m[:, :, None] * m[:, None, :] - r2[:, None, None] * S
+    a, b, c = M[:, 0, 0], M[:, 0, 1], M[:, 1, 1]
+    half_tr = 0.5 * (a + c)
+    disc = np.hypot(0.5 * (a - c), b)
+    mu1, mu2 = half_tr + disc, half_tr - disc
+    ang = 0.5 * np.arctan2(2 * b, a - c)  # axis of mu1
+    flip = np.cos(ang) * m[:, 0] + np.sin(ang) * m[:, 1] < 0
+    theta_c = np.where(flip, ang + np.pi, ang)
+    scale = np.einsum("ni,ni->n", m, m) + r2 * (S[:, 0, 0] + S[:, 1, 1])
+    full = mu1 <= ORIGIN_EPS * scale
+    dtheta = np.arctan2(np.sqrt(np.maximum(-mu2, 0.0)), np.sqrt(np.maximum(mu1, 0.0)))
+    delta = np.where(full, 0.5 * np.pi, 0.5 * dtheta)
+    phi_c = np.where(full, 0.5 * np.arctan2(m[:, 1], m[:, 0]), 0.5 * theta_c)
+    return phi_c, delta
+
+
+def joint_sets(mean: np.ndarray, cov: np.ndarray, p: np.ndarray):
+    """The joint hull's sets at levels p (N,): a dict of (N,) arrays and the x-y
+    covariance: chi2 (position), l_u, w_u [m], phi_c, delta [rad]."""
+    log1m, q6 = split_level(p)
+    chi2 = -2.0 * log1m
+    ext_ind, rot_ind = independent_groups(cov)
+    z = np.where(ext_ind, -ndtri(q6), -ndtri(0.5 * q6))
+    sd_l = np.sqrt(np.maximum(cov[:, 2, 2], 0.0))
+    sd_w = np.sqrt(np.maximum(cov[:, 3, 3], 0.0))
+    cap = np.log(MAX_EXTENT)
+    l_u = np.exp(np.minimum(mean[:, 2] + z * sd_l, cap))
+    w_u = np.exp(np.minimum(mean[:, 3] + z * sd_w, cap))
+    m = mean[:, [5, 4]]
+    S = cov[:, [5, 4]][:, :, [5, 4]]
+    phi_c, delta = ellipse_heading_interval(m, S, chi2)
+    if rot_ind.any():
+        i = np.flatnonzero(rot_ind)
+        # p_rot = p^(1/3): 1 - p_rot = exp(log1m)
+        phi_w, delta_w = wedge_half_width(m[i], S[i], np.exp(log1m[i]))
+        phi_c[i], delta[i] = phi_w, delta_w
+    return dict(chi2=chi2, l_u=l_u, w_u=w_u, phi_c=phi_c, delta=delta)
+
+
+def joint_support(mean: np.ndarray, cov: np.ndarray, p: np.ndarray, psi: np.ndarray):
+    """Support values h (N, K) of the joint hulls at levels p (N,) in normal angles psi."""
+    s = joint_sets(mean, cov, p)
+    n = np.stack([np.cos(psi), np.sin(psi)], axis=-1)  # (N, K, 2)
+    centre = np.einsum("nkd,nd->nk", n, mean[:, :2])
+    quad = np.einsum("nki,nij,nkj->nk", n, cov[:, :2, :2], n)
+    spread = np.sqrt(s["chi2"][:, None] * np.maximum(quad, 0.0))
+    return centre + spread + rotating_box_support(psi, s["phi_c"], s["delta"], s["l_u"],
+                                                  s["w_u"])
+
+
+def hull_directions(mean: np.ndarray, n_directions: int = DEFAULT_DIRECTIONS) -> np.ndarray:
+    """The joint hull's normal angles (N, K), anchored at the mean heading."""
+    return directions(0.5 * np.arctan2(mean[:, 4], mean[:, 5]), n_directions)
+
+
+def joint_vertices(mean: np.ndarray, cov: np.ndarray, p, n_directions: int = DEFAULT_DIRECTIONS):
+    """Vertices (N, K, 2) of the joint hulls at level(s) p (scalar or (N,))."""
+    p = np.broadcast_to(np.asarray(p, dtype=np.float64), (mean.shape[0],))
+    psi = hull_directions(mean, n_directions)
+    return polygon_from_support(psi, joint_support(mean, cov, p, psi))

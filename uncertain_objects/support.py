@@ -1,0 +1,117 @@
+"""Support-function geometry shared by the hull methods: direction grids, circumscribed
+polygons from support values, convex hulls, point-in-polygon tests. Sensor frame, metres.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# Relative tolerance of containment tests (times the polygon's size scale).
+CONTAINS_RTOL = 1e-9
+
+
+def directions(phi0: np.ndarray, k: int) -> np.ndarray:
+    """Normal angles (N, k) [rad]: ``phi0 + 2 pi j / k``, ascending; k a multiple of 4,
+    so the faces of a box at heading phi0 are among them."""
+    if k < 8 or k % 4:
+        raise ValueError(f"n_directions must be a multiple of 4 and >= 8, got {k!r}")
+    return np.asarray(phi0, dtype=np.float64)[:, None] + (2 * np.pi / k) * np.arange(k)
+
+
+def wrap_angle(a: np.ndarray) -> np.ndarray:
+    """Angles wrapped to [-pi, pi)."""
+    return np.mod(a + np.pi, 2 * np.pi) - np.pi
+
+
+def rotating_box_support(psi, phi_c, delta, length, width) -> np.ndarray:
+    """Support of the union of ``length x width`` boxes centred at 0, turned over
+    ``[phi_c - delta, phi_c + delta]``, in normal directions ``psi``.
+
+    A corner at angle ``phi + gamma`` (radius ``r = hypot(l, w) / 2``) has support
+    ``r cos(psi - phi - gamma)``; maximised over the heading interval this is r when the
+    interval reaches the peak, i.e. ``cos(psi - phi_c - gamma) >= cos(delta)``, and the
+    value at an end of the interval otherwise. So the support is r when some corner
+    peaks inside the interval, else the larger of the box's own support
+    ``l/2 |cos a| + w/2 |sin a|`` at the two ends ``a = psi - phi_c -+ delta`` (closed
+    form, no sampling of headings). Broadcasting: psi (N, K), the rest (N,).
+    """
+    a = psi - phi_c[:, None]
+    ca, sa = np.cos(a), np.sin(a)
+    hl, hw = (0.5 * length)[:, None], (0.5 * width)[:, None]
+    r = np.hypot(hl, hw)
+    cg, sg = hl / np.maximum(r, 1e-300), hw / np.maximum(r, 1e-300)
+    cd, sd = np.cos(delta)[:, None], np.sin(delta)[:, None]
+    peak = np.maximum(np.abs(ca * cg + sa * sg), np.abs(ca * cg - sa * sg)) >= cd
+    c1, s1 = ca * cd + sa * sd, sa * cd - ca * sd  # a - delta
+    c2, s2 = ca * cd - sa * sd, sa * cd + ca * sd  # a + delta
+    ends = np.maximum(hl * np.abs(c1) + hw * np.abs(s1), hl * np.abs(c2) + hw * np.abs(s2))
+    return np.where(peak, r, ends)
+
+
+def polygon_from_support(psi: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Vertices (N, K, 2) of the intersection of half-planes ``n(psi_j) . x <= h_j``.
+
+    ``psi`` (N, K) ascending, consecutive gaps below pi, each half-plane tangent to
+    one convex set (support values), so consecutive lines meet at the vertices
+    (zero-length edges give repeated vertices). Counter-clockwise.
+    """
+    c0, s0 = np.cos(psi), np.sin(psi)
+    c1, s1 = np.roll(c0, -1, axis=1), np.roll(s0, -1, axis=1)
+    h1 = np.roll(h, -1, axis=1)
+    det = c0 * s1 - s0 * c1
+    x = (h * s1 - h1 * s0) / det
+    y = (c0 * h1 - c1 * h) / det
+    return np.stack([x, y], axis=-1)
+
+
+def distinct_vertices(v: np.ndarray) -> np.ndarray:
+    """Mask (N, K) of the vertices of closed rings (N, K, 2) that differ from their
+    predecessor by more than ``1e-12`` times the ring's size (the rest are the repeated
+    vertices of zero-length support-polygon edges)."""
+    scale = np.maximum(np.abs(v).max(axis=(1, 2)), 1.0)
+    d = np.abs(v - np.roll(v, 1, axis=1)).max(axis=2)
+    keep = d > 1e-12 * scale[:, None]
+    keep[~keep.any(axis=1), 0] = True
+    return keep
+
+
+def convex_hull(points: np.ndarray) -> np.ndarray:
+    """Convex hull (K, 2), counter-clockwise, of points (M, 2) (monotone chain; robust to
+    duplicate and collinear points, which it drops)."""
+    pts = np.unique(np.asarray(points, dtype=np.float64).reshape(-1, 2), axis=0)
+    if len(pts) <= 2:
+        return pts
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower: list = []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    upper: list = []
+    for p in pts[::-1]:
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def polygon_area(v: np.ndarray) -> float:
+    """Signed area [m^2] of a ring (K, 2) (positive: counter-clockwise)."""
+    x, y = v[:, 0], v[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def points_in_convex(v: np.ndarray, points: np.ndarray, rtol: float = CONTAINS_RTOL) -> np.ndarray:
+    """Whether points (..., 2) lie in the convex counter-clockwise polygon v (K, 2),
+    boundary included within ``rtol`` times the polygon's size."""
+    e = np.roll(v, -1, axis=0) - v  # (K, 2)
+    scale = max(1.0, float(np.abs(v).max()))
+    norm = np.hypot(e[:, 0], e[:, 1])
+    ok = norm > 0
+    e, v0, norm = e[ok], v[ok], norm[ok]
+    p = np.asarray(points, dtype=np.float64)[..., None, :]
+    cr = e[:, 0] * (p[..., 1] - v0[:, 1]) - e[:, 1] * (p[..., 0] - v0[:, 0])
+    return (cr >= -rtol * scale * norm).all(axis=-1)
