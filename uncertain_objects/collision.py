@@ -71,6 +71,12 @@ def _is_hull_like(x: object) -> bool:
     return arr.ndim == 2 and arr.shape[1] == 2
 
 
+def _vertices_of(p: object) -> object:
+    """An object's ``.vertices`` array if it has one (so rectangles stack), else itself."""
+    v = getattr(p, "vertices", None)
+    return p if v is None or callable(v) else v
+
+
 def _rectangle_poses(polys: np.ndarray) -> np.ndarray | None:
     """(x, y, yaw, length, width) per (N, 4, 2) rectangle, or None if any is not one."""
     if polys.ndim != 3 or polys.shape[1] != 4 or polys.shape[2] != 2:
@@ -305,7 +311,7 @@ class CollisionChecker:
             return ego.astype(np.float64, copy=False)
         if _is_hull_like(ego):
             raise ValueError(f"{name} must be a sequence of polygons, got a single polygon")
-        return list(ego)
+        return [_vertices_of(e) for e in ego]
 
     def query_trajectories(self, ego_footprints: np.ndarray | Sequence,
                            swept: bool = False) -> TrajectoryCollisions:
@@ -343,7 +349,7 @@ class CollisionChecker:
         elif isinstance(ego_footprints, np.ndarray) and ego_footprints.ndim == 4:
             flat = ego_footprints.reshape(n_traj * n_steps, *ego_footprints.shape[2:])
         else:
-            flat = [p for tr in trajs for p in tr]
+            flat = [_vertices_of(p) for tr in trajs for p in tr]
         layers = np.tile(np.arange(n_steps), n_traj)
         by_step = np.zeros((n_traj, n_steps), dtype=bool)
         hits: list[list] = [[] for _ in range(n_traj)]

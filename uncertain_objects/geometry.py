@@ -23,13 +23,25 @@ import numpy as np
 _REL_TOL = 1e-9
 
 
+def _is_hull(obj: object) -> bool:
+    """Whether obj is a confidence hull (imported late: hull.py builds on this module)."""
+    if getattr(obj, "vertices", None) is None:
+        return False
+    from uncertain_objects.hull import Hull
+
+    return isinstance(obj, Hull)
+
+
 def _describe(value: object) -> str:
     text = repr(value)
     return text if len(text) <= 120 else text[:117] + "..."
 
 
 def _to_vertex_array(obj: object, name: str) -> np.ndarray:
-    """Raw vertices of a shapely Polygon or array-like, before any checks."""
+    """Raw vertices of a shapely Polygon, an object with ``.vertices`` or an array-like."""
+    vertices = getattr(obj, "vertices", None)
+    if vertices is not None and not callable(vertices):
+        obj = vertices
     geom_type = getattr(obj, "geom_type", None)
     if geom_type is not None:
         if geom_type != "Polygon":
@@ -77,47 +89,50 @@ def as_polygon(obj: object, name: str = "polygon") -> np.ndarray:
     >>> as_polygon([[0, 0], [0, 1], [1, 1], [1, 0]]).tolist()  # clockwise in, CCW out
     [[1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.0, 0.0]]
     """
-    vertices = getattr(obj, "vertices", None)
-    if vertices is not None and not callable(vertices):
+    if _is_hull(obj):
         # A Hull's vertices are CCW, convex and free of repeats by its contract.
-        v = np.asarray(vertices, dtype=np.float64)
+        v = np.asarray(obj.vertices, dtype=np.float64)
         if v.ndim == 2 and v.shape[1] == 2 and len(v) >= 3 and np.isfinite(v).all():
             return v
         raise ValueError(f"{name}.vertices must be finite with shape (K >= 3, 2), got {v!r}")
     v = _to_vertex_array(obj, name)
     if v.ndim != 2 or v.shape[1] != 2:
         raise ValueError(f"{name} must have shape (K, 2), got shape {v.shape}")
-    bad = ~np.isfinite(v)
-    if bad.any():
-        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+    if not np.isfinite(v).all():
+        idx = tuple(int(i) for i in np.argwhere(~np.isfinite(v))[0])
         raise ValueError(f"{name} must be finite, got {v[idx]!r} at index {idx}")
-    if len(v) > 1 and np.array_equal(v[0], v[-1]):
-        v = v[:-1]
     if len(v) < 3:
         raise ValueError(f"{name} is degenerate: a polygon needs >= 3 vertices, got {len(v)}")
-    # Drop consecutive duplicates (cyclically).
-    keep = np.any(v != np.roll(v, -1, axis=0), axis=1)
-    v = v[keep]
-    if len(v) < 3:
-        raise ValueError(f"{name} is degenerate: fewer than 3 distinct vertices in {v.tolist()}")
-    scale = float(np.max(np.abs(v - v.mean(axis=0))))
-    area2 = float(np.sum(v[:, 0] * np.roll(v[:, 1], -1) - np.roll(v[:, 0], -1) * v[:, 1]))
-    if scale == 0.0 or abs(area2) <= _REL_TOL * scale * scale:
+    e = np.concatenate((v[1:], v[:1])) - v  # edge i runs from vertex i to vertex i + 1
+    keep = (e != 0.0).any(axis=1)  # drop repeated vertices (cyclically)
+    if not keep.all():
+        v = v[keep]
+        if len(v) < 3:
+            raise ValueError(
+                f"{name} is degenerate: fewer than 3 distinct vertices in {v.tolist()}"
+            )
+        e = np.concatenate((v[1:], v[:1])) - v
+    scale = float(np.abs(e).max())
+    area2 = float(np.sum(v[:, 0] * e[:, 1] - v[:, 1] * e[:, 0]))
+    if abs(area2) <= _REL_TOL * scale * scale:
         raise ValueError(f"{name} is degenerate (collinear or zero area): {v.tolist()}")
     if area2 < 0:
         v = v[::-1]
-    # Turn at each vertex: cross(prev edge, next edge) >= 0 for a convex CCW polygon.
-    e_in = v - np.roll(v, 1, axis=0)
-    e_out = np.roll(v, -1, axis=0) - v
-    cross = e_in[:, 0] * e_out[:, 1] - e_in[:, 1] * e_out[:, 0]
-    tol = _REL_TOL * np.linalg.norm(e_in, axis=1) * np.linalg.norm(e_out, axis=1) + 1e-300
-    if np.any(cross < -tol):
+        e = np.concatenate((v[1:], v[:1])) - v
+    e_in = np.concatenate((e[-1:], e[:-1]))
+    # Turn at each vertex: cross(incoming edge, outgoing edge) >= 0 for a convex CCW polygon.
+    cross = e_in[:, 0] * e[:, 1] - e_in[:, 1] * e[:, 0]
+    tol = _REL_TOL * np.sqrt((e_in * e_in).sum(axis=1) * (e * e).sum(axis=1))
+    if (cross < -tol).any():
         raise ValueError(f"{name} must be a convex polygon, got vertices {v.tolist()}")
-    v = v[cross > tol]
-    # A polygon that winds more than once (a star) has only left turns but is not convex.
-    angles = np.arctan2(e_out[cross > tol, 1], e_out[cross > tol, 0])
-    turn = np.mod(np.diff(np.r_[angles, angles[0]]), 2 * np.pi).sum()
-    if turn > 2 * np.pi + 1e-6:
+    corner = cross > tol
+    if not corner.all():  # drop collinear vertices
+        v = v[corner]
+        e = e[corner]
+    # Only left turns, yet not convex if it winds more than once (a star): the outgoing
+    # edge directions of a convex polygon wrap around exactly once.
+    angles = np.arctan2(e[:, 1], e[:, 0])
+    if np.count_nonzero(np.concatenate((angles[1:], angles[:1])) < angles) > 1:
         raise ValueError(f"{name} must be a simple convex polygon, got vertices {v.tolist()}")
     return np.ascontiguousarray(v, dtype=np.float64)
 
