@@ -25,6 +25,7 @@ from uncertain_objects.calibration import (
     scale_covariances,
     true_parameters,
 )
+from uncertain_objects.hull import confidence_hull, confidence_hulls
 
 FACTORS = (0.5, 2.0)
 
@@ -342,3 +343,81 @@ def test_conformal_level_holds_marginally_over_calibration_sets():
         se = math.sqrt(k * (n + 1 - k) / ((n + 1) ** 2 * (n + 2)) / reps)  # Beta(k, n+1-k)
         assert want >= p
         assert abs(levels.mean() - want) < 4 * se
+# --------------------------------------------------------------------------- end to end
+
+N_CAL, N_TEST = 1000, 2000
+
+
+@pytest.fixture(scope="module", params=FACTORS)
+def calibrated(request):
+    factor = request.param
+    rng = np.random.default_rng(int(1000 * factor))
+    boxes, truth = synthetic(N_CAL, rng, factor)
+    cal = Calibrator.fit(boxes, truth, p_levels=(0.5, 0.9, 0.95))
+    test_boxes, test_truth = synthetic(N_TEST, rng, factor)
+    return factor, cal, test_boxes, true_parameters(test_truth)[1]
+
+
+@pytest.mark.parametrize("p", [0.9, 0.95])
+def test_calibrated_hulls_cover_fresh_detections_at_nominal(calibrated, p):
+    factor, cal, boxes, corners = calibrated
+    np.testing.assert_allclose(np.array(cal.scales("Car")) * factor, 1.0, atol=0.1)
+    hulls = cal.hulls(boxes, p)
+    cover = np.mean([h.contains(c) for h, c in zip(hulls, corners)])
+    raw = np.mean([h.contains(c) for h, c in zip(confidence_hulls(boxes, p), corners)])
+    scaled = np.mean([h.contains(c) for h, c in
+                      zip(confidence_hulls(cal.apply(boxes), p), corners)])
+    # Coverage given the calibration set is Beta(k, n + 1 - k), k = ceil((n+1)p), SD about
+    # sqrt(p(1-p)/(n+2)); the held-out fraction adds binomial noise p(1-p)/n_test.
+    sd = math.sqrt(p * (1 - p) * (1 / (N_CAL + 2) + 1 / N_TEST))
+    print(f"factor {factor} p {p}: uncalibrated {raw:.4f}, scaled only {scaled:.4f}, "
+          f"calibrated {cover:.4f} at level {cal.level(p):.4f} (sd {sd:.4f})")
+    assert all(h.p == p and h.level == cal.level(p) for h in hulls)
+    assert cover >= p - 3 * sd
+    assert cover <= p + 1 / (N_CAL + 1) + 3 * sd
+
+
+def test_hull_of_one_box_is_the_batch_row(calibrated):
+    _, cal, boxes, _ = calibrated
+    batch = cal.hulls(boxes[:8], 0.9)
+    for i in (0, 7):
+        one = cal.hull(boxes[i], 0.9)
+        np.testing.assert_array_equal(one.vertices, batch[i].vertices)
+        ref = confidence_hull(cal.apply(boxes[i]), cal.level(0.9, "Car"))
+        np.testing.assert_array_equal(one.vertices, ref.vertices)
+
+
+def test_fit_round_trips_through_json(calibrated, tmp_path):
+    _, cal, _, _ = calibrated
+    cal.save(tmp_path / "c.json")
+    assert Calibrator.load(tmp_path / "c.json") == cal
+
+
+def test_per_class_fit_and_pooled_fallback():
+    rng = np.random.default_rng(21)
+    cars, car_truth = synthetic(300, rng, 0.5, labels=("Car",))
+    peds, ped_truth = synthetic(300, rng, 2.0, labels=("Pedestrian",))
+    cycs, cyc_truth = synthetic(30, rng, 1.0, labels=("Cyclist",))
+    boxes = UncertainBoxes(np.concatenate([cars.mean, peds.mean, cycs.mean]),
+                           cov=np.concatenate([cars.cov, peds.cov, cycs.cov]),
+                           labels=cars.labels + peds.labels + cycs.labels)
+    truth = np.concatenate([car_truth, ped_truth, cyc_truth])
+    cal = Calibrator.fit(list(boxes), truth, p_levels=(0.9,), min_samples=50)
+    s = cal.summary()
+    assert s["classes"]["Car"]["source"] == "own" and s["classes"]["Car"]["n"] == 300
+    assert s["classes"]["Cyclist"]["source"] == "pooled"
+    assert "n=30 < 50" in s["classes"]["Cyclist"]["reason"]
+    for label, inv in (("Car", 2.0), ("Pedestrian", 0.5)):
+        c = cal.for_label(label)
+        assert np.all(np.abs(np.log(np.array(c.scales) / inv)) < 4 * np.array(c.scale_se)
+                      / np.array(c.scales))
+    assert cal.scales("Cyclist") == cal.pooled.scales == cal.scales("Truck")
+    assert all(0.5 < v < 2.0 for v in cal.pooled.scales)
+    assert cal.pooled.n == 630
+    # Too few for a level asked at run time, and a level that would be 1.
+    with pytest.raises(ValueError, match="too few"):
+        ClassCalibration("x", 5, (1, 1, 1), (1, 1, 1), (5, 5, 5), (0.1,) * 5).level(0.9)
+    stuck = Calibrator(ClassCalibration("*", 9, (1, 1, 1), (1, 1, 1), (9, 9, 9),
+                                        (0.1,) * 8 + (1.0,)))
+    with pytest.raises(ValueError, match="level for p=0.9"):
+        stuck.level(0.9, "Car")

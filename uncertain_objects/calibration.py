@@ -53,7 +53,7 @@ from scipy.stats import norm
 from uncertain_objects._validate import check_finite, check_probability
 from uncertain_objects.boxes import UncertainBox, UncertainBoxes, box_corners
 from uncertain_objects.coverage import coverage_level
-from uncertain_objects.hull import Hull, confidence_hull
+from uncertain_objects.hull import Hull, confidence_hulls
 
 FORMAT_NAME = "uncertain_objects.Calibrator"
 FORMAT_VERSION = 1
@@ -63,6 +63,9 @@ DEFAULT_P_LEVELS = (0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99)
 DEFAULT_MIN_SAMPLES = 50
 SCALE_BOUNDS = (1e-6, 1e6)
 """Fitted scales are clipped to this range (degenerate data, e.g. exact predictions)."""
+
+MIN_LEVEL = 1e-12
+"""The smallest level returned: a score of 0 means even this joint hull held it."""
 
 _GROUP_SLICES = (slice(0, 2), slice(2, 4), slice(4, 6))
 _RANK_TOL = 1e-9  # eigenvalues below this times the group's largest count as zero
@@ -455,7 +458,8 @@ def _as_boxes(boxes) -> UncertainBoxes:
 
 
 def _scores(boxes: UncertainBoxes, corners: np.ndarray) -> tuple[float, ...]:
-    return tuple(sorted(float(coverage_level(b, c)) for b, c in zip(boxes, corners)))
+    """Sorted conformal scores: the coverage level of each true footprint."""
+    return tuple(np.sort(coverage_level(boxes, corners)).tolist())
 
 
 def _fit_one(label: str, boxes: UncertainBoxes, truth: np.ndarray,
@@ -592,11 +596,14 @@ class Calibrator:
     def level(self, p: float, label: str = "Car") -> float:
         """Calibrated joint-hull level for nominal p and class ``label``.
 
+        A level below :data:`MIN_LEVEL` (scores of 0) is returned as ``MIN_LEVEL``.
         Raises ValueError when the class's calibration set is too small for p, or when
         the level would be 1 (some calibration footprint lies outside every joint hull,
         e.g. a detection with zero variance that missed its object).
         """
         q = self.for_label(label).level(p)
+        if q < MIN_LEVEL:  # footprints held by the smallest hull coverage_level tries
+            return MIN_LEVEL
         if not q < 1.0:
             raise ValueError(f"calibrated level for p={p}, label={label!r} is {q}: no joint "
                              f"hull level below 1 held enough calibration footprints")
@@ -643,16 +650,27 @@ class Calibrator:
 
         Returns
         -------
-        Hull : ``confidence_hull(apply(box), level(p, box.label), method="joint")``; its
-        ``.p`` is the calibrated level, not the nominal p.
+        Hull : the vertices of ``confidence_hull(apply(box), level(p, box.label),
+        method="joint")``, with ``.p`` the nominal p (the coverage calibration claims)
+        and ``.level`` the calibrated joint-family level.
         """
         if not isinstance(box, UncertainBox):
             raise ValueError(f"box must be an UncertainBox, got {type(box).__name__}")
-        return confidence_hull(self.apply(box), self.level(p, box.label), method="joint")
+        return self.hulls(UncertainBoxes.from_list([box]), p)[0]
 
     def hulls(self, boxes, p: float = 0.95) -> list[Hull]:
-        """:meth:`hull` for each box of a batch (list, in order)."""
-        return [self.hull(b, p) for b in _as_boxes(boxes)]
+        """:meth:`hull` for a batch (UncertainBoxes or list of UncertainBox), in order;
+        one vectorised :func:`confidence_hulls` call per class."""
+        p = check_probability("p", p)
+        bx = self.apply(_as_boxes(boxes))
+        labels = np.array(bx.labels, dtype=object)
+        out: list[Hull | None] = [None] * len(bx)
+        for name in sorted(set(bx.labels)):
+            idx = np.flatnonzero(labels == name)
+            q = self.level(p, name)
+            for i, h in zip(idx, confidence_hulls(bx[idx], q, method="joint")):
+                out[i] = Hull(h.vertices, p=p, method="joint", level=q)
+        return out
 
     # ---- reporting and persistence
 
