@@ -11,6 +11,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from uncertain_objects.boxes import UncertainBoxes, box_corners
 from uncertain_objects.calibration import (
@@ -421,3 +423,47 @@ def test_per_class_fit_and_pooled_fallback():
                                         (0.1,) * 8 + (1.0,)))
     with pytest.raises(ValueError, match="level for p=0.9"):
         stuck.level(0.9, "Car")
+
+
+@pytest.mark.parametrize("change, match", [
+    (dict(true_corners=np.zeros((5, 6))), "true_corners must have 60 rows"),
+    (dict(labels=["Car"] * 59), "labels"),
+    (dict(labels="Car"), "labels"),
+    (dict(p_levels=(0.9, 1.0)), "p_levels"),
+    (dict(p_levels=()), "p_levels"),
+    (dict(min_samples=0), "min_samples"),
+    (dict(boxes=[1, 2]), r"boxes\[0\]"),
+    (dict(boxes="boxes"), "boxes"),
+])
+def test_fit_bad_input_names_the_field(change, match):
+    boxes, truth = synthetic(60, np.random.default_rng(0))
+    args = dict(boxes=boxes, true_corners=truth, p_levels=(0.9,))
+    args.update(change)
+    with pytest.raises(ValueError, match=match):
+        Calibrator.fit(**args)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(0.0, 1.0), min_size=1, max_size=300), st.floats(0.01, 0.99))
+def test_conformal_level_is_an_order_statistic(scores, p):
+    n = len(scores)
+    k = math.ceil((n + 1) * p - 1e-9)
+    if k > n:
+        with pytest.raises(ValueError, match="too few"):
+            conformal_level(scores, p)
+        return
+    q = conformal_level(scores, p)
+    assert q in scores
+    assert sum(s <= q for s in scores) >= k
+    assert sum(s < q for s in scores) < k
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.lists(st.floats(1e-3, 1e3), min_size=3, max_size=3))
+def test_scaled_covariance_stays_psd_and_inverts(seed, scales):
+    boxes, _ = synthetic(4, np.random.default_rng(seed))
+    out = scale_covariances(boxes.cov, scales)
+    w = np.linalg.eigvalsh(out)
+    assert w.min() >= -1e-9 * max(w.max(), 1e-300)
+    back = scale_covariances(out, 1.0 / np.array(scales))
+    np.testing.assert_allclose(back, boxes.cov, rtol=1e-9, atol=1e-15)

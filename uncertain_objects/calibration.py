@@ -614,12 +614,14 @@ class Calibrator:
 
         Parameters
         ----------
-        boxes : UncertainBox or UncertainBoxes, as the detector reports them.
+        boxes : UncertainBox, UncertainBoxes or list of UncertainBox, as the detector
+            reports them.
 
         Returns
         -------
-        The same type, each box's covariance (and epistemic/aleatoric variance parts)
-        scaled by its class's group scales; means, labels and scores unchanged.
+        UncertainBox for one box, else UncertainBoxes: each box's covariance (and the
+        epistemic/aleatoric variance parts) scaled by its class's group scales; means,
+        labels and scores unchanged.
         """
         if isinstance(boxes, UncertainBox):
             s = np.repeat(self.scales(boxes.label), 2)
@@ -628,9 +630,7 @@ class Calibrator:
                 label=boxes.label, score=boxes.score, class_probs=boxes.class_probs,
                 var_epistemic=None if boxes.var_epistemic is None else boxes.var_epistemic * s,
                 var_aleatoric=None if boxes.var_aleatoric is None else boxes.var_aleatoric * s)
-        if not isinstance(boxes, UncertainBoxes):
-            raise ValueError(f"boxes must be an UncertainBox or UncertainBoxes, "
-                             f"got {type(boxes).__name__}")
+        boxes = _as_boxes(boxes)
         sc = np.array([self.scales(lab) for lab in boxes.labels], dtype=np.float64)
         sc = sc.reshape(len(boxes), 3)
         s6 = np.repeat(sc, 2, axis=1)
