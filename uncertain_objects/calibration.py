@@ -9,7 +9,10 @@ both at run time. "Calibrated hull" always means both steps.
 1. **Variance scales.** Per class and per parameter group (position ``[x, y]``, extent
    ``[log l, log w]``, heading ``[sin 2phi, cos 2phi]``) one factor ``s`` with
    ``cov_group -> s * cov_group``, fitted by maximum likelihood of the true
-   parameters under each detection's Gaussian (:func:`fit_variance_scales`).
+   parameters under each detection's Gaussian (:func:`fit_variance_scales`); for the
+   heading, of the true *angle* under the projected normal that the (sin 2phi,
+   cos 2phi) Gaussian implies, since a true heading is a point on the unit circle
+   and carries no radial information.
    :func:`scale_covariances` applies them to the full 6x6 covariance, cross-group
    blocks scaled by ``sqrt(s_i s_j)`` (``D C D`` with ``D`` diagonal, so the matrix
    stays positive semi-definite).
@@ -27,7 +30,8 @@ Assumptions
 -----------
 - *Exchangeability*: calibration and run-time detections come from the same
   distribution (same detector, sensor, class mix, distance range, weather). The
-  guarantee is marginal over such detections, not conditional on one object.
+  guarantee is marginal over such detections, not conditional on one object; with
+  per-class levels it holds per class (given the label used at fit and run time).
 - It covers *matched* detections only. Objects the detector misses and detections
   with no object are separate rates (reported by the evaluation), not part of p.
 - Calibration data must not be data the detector trained on.
