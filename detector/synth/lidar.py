@@ -116,7 +116,9 @@ class LidarConfig:
     intensity_scale : global gain on reflectance.
     beam_gain_std : std of each beam's relative intensity gain.
     intensity_noise : log-normal sigma of the per-return intensity.
-    range_attenuation : reflectance lost at 40 m (grows with range squared).
+    range_attenuation : reflectance lost at 45 m (grows with the fourth power of range;
+        retroreflectors lose 30 % of it).
+    zero_floor : returns weaker than this read 0 (as KITTI's many zero reflectances).
     grazing_dropout : drop-out probability at grazing incidence.
     far_range : range [m] where a return of reflectance 0.3 is lost half the time.
 
@@ -141,7 +143,8 @@ class LidarConfig:
     intensity_scale: tuple[float, float] = (0.8, 1.2)
     beam_gain_std: float = 0.1
     intensity_noise: float = 0.25
-    range_attenuation: tuple[float, float] = (0.06, 0.16)
+    range_attenuation: tuple[float, float] = (0.12, 0.3)
+    zero_floor: tuple[float, float] = (0.03, 0.07)
     grazing_dropout: float = 0.3
     far_range: tuple[float, float] = (70.0, 90.0)
     _elev: np.ndarray = field(init=False, repr=False, compare=False)
@@ -164,7 +167,7 @@ class LidarConfig:
             raise ValueError("LidarConfig needs 0 <= min_range < max_range, got "
                              f"{self.min_range!r}, {self.max_range!r}")
         for name in ("range_noise_std", "dropout_rate", "intensity_scale",
-                     "range_attenuation", "far_range"):
+                     "range_attenuation", "zero_floor", "far_range"):
             object.__setattr__(self, name, _range_pair(name, getattr(self, name)))
         if self.dropout_rate[1] >= 1:
             raise ValueError(f"LidarConfig.dropout_rate must stay below 1, got "
@@ -192,6 +195,7 @@ class LidarConfig:
         return replace(self, range_noise_std=(0.0, 0.0), range_bias_std=0.0,
                        elevation_jitter_deg=0.0, dropout_rate=(0.0, 0.0),
                        intensity_scale=(1.0, 1.0), beam_gain_std=0.0, intensity_noise=0.0,
+                       range_attenuation=(0.0, 0.0), zero_floor=(0.0, 0.0),
                        grazing_dropout=0.0, far_range=(1e6, 1e6))
 
     @property
@@ -214,6 +218,7 @@ class ScanResult:
         (top first) and then azimuth (counter-clockwise from +x), as KITTI's scans.
     owner : (P,) int64: labelled object index, ``GROUND`` or ``shapes.CLUTTER``.
     beam : (P,) int16 beam (ring) index, 0 the top beam.
+    ray : (P,) int64 flat ray index ``beam * n_columns + column``.
     reach : (N,) rays whose path meets the object's shapes (any range, before drop-out).
     blocked : (N,) of those, rays stopped earlier by another object or clutter.
     n_points : (N,) returns on the object after drop-out.
@@ -222,6 +227,7 @@ class ScanResult:
     points: np.ndarray
     owner: np.ndarray
     beam: np.ndarray
+    ray: np.ndarray
     reach: np.ndarray
     blocked: np.ndarray
     n_points: np.ndarray
@@ -463,12 +469,13 @@ class LidarSimulator:
         bias = rng.normal(0, cfg.range_bias_std, n_b)
         drop_rate = rng.uniform(*cfg.dropout_rate) * np.exp(rng.normal(0, 0.5, n_b))
         r50 = rng.uniform(*cfg.far_range)
+        floor = rng.uniform(*cfg.zero_floor)
 
-        val = rho * scale * gain[beam] * (0.6 + 0.4 * cos)
+        val = rho * scale * gain[beam] * (0.7 + 0.3 * cos)
         if cfg.intensity_noise > 0:
             val = val * np.exp(rng.normal(0, cfg.intensity_noise, len(val)))
-        val = val - att * (t / 40.0) ** 2 * np.where(retro, 0.3, 1.0)
-        refl = np.round(np.clip(val, 0.0, 1.0), 2)
+        val = val - att * (t / 45.0) ** 4 * np.where(retro, 0.3, 1.0)
+        refl = np.round(np.clip(np.where(val < floor, 0.0, val), 0.0, 1.0), 2)
 
         p_drop = np.minimum(drop_rate[beam], 0.9) + cfg.grazing_dropout * (1 - cos) ** 8
         far = r50 * np.clip(np.sqrt(np.maximum(rho, 0.02) / 0.3), 0.75, 1.3)
@@ -482,5 +489,5 @@ class LidarSimulator:
         own = own[keep]
         n_points = np.bincount(own[own >= 0], minlength=n_obj)[:n_obj] if n_obj else \
             np.zeros(0, np.int64)
-        return ScanResult(points=points, owner=own, beam=beam[keep], reach=reach,
+        return ScanResult(points=points, owner=own, beam=beam[keep], ray=idx[keep], reach=reach,
                           blocked=blocked, n_points=n_points)

@@ -86,6 +86,17 @@ class Primitives:
     def __len__(self) -> int:
         return len(self.kind)
 
+    @classmethod
+    def _trusted(cls, kind, geom, owner, material, reflectance, transmit) -> Primitives:
+        """Construct without validation from arrays this module built itself."""
+        obj = object.__new__(cls)
+        for name, value, dtype in (("kind", kind, np.int8), ("geom", geom, np.float64),
+                                   ("owner", owner, np.int64), ("material", material, np.int8),
+                                   ("reflectance", reflectance, np.float64),
+                                   ("transmit", transmit, np.float64)):
+            object.__setattr__(obj, name, np.asarray(value, dtype=dtype))
+        return obj
+
     @staticmethod
     def empty() -> Primitives:
         return Primitives(np.zeros(0, np.int8), np.zeros((0, 7)), np.zeros(0, np.int64),
@@ -96,9 +107,11 @@ class Primitives:
         parts = [p for p in parts if len(p)]
         if not parts:
             return Primitives.empty()
-        return Primitives(*(np.concatenate([getattr(p, f) for p in parts])
-                            for f in ("kind", "geom", "owner", "material", "reflectance",
-                                      "transmit")))
+        if len(parts) == 1:
+            return parts[0]
+        return Primitives._trusted(*(np.concatenate([getattr(p, f) for p in parts])
+                                     for f in ("kind", "geom", "owner", "material",
+                                               "reflectance", "transmit")))
 
 
 class _Builder:
@@ -123,8 +136,9 @@ class _Builder:
             mat.append(m)
             refl.append(min(max(r, 0.0), 1.0))
             tr.append(t)
-        return Primitives(np.array(kind), np.array(geom), np.array(owner), np.array(mat),
-                          np.array(refl), np.array(tr))
+        return Primitives._trusted(np.array(kind), np.array(geom).reshape(-1, 7),
+                                   np.array(owner), np.array(mat), np.array(refl),
+                                   np.array(tr))
 
 
 def _car(b: _Builder, l, w, h, u, paint, owner, van: bool) -> None:
@@ -252,9 +266,8 @@ def object_primitives(boxes, classes, shape_params, reflectance) -> Primitives:
 def _clutter(kind, geom, material, refl, transmit=0.0) -> Primitives:
     geom = np.atleast_2d(np.asarray(geom, dtype=np.float64))
     m = len(geom)
-    return Primitives(np.full(m, kind), geom, np.full(m, CLUTTER),
-                      np.broadcast_to(material, (m,)), np.broadcast_to(refl, (m,)),
-                      np.broadcast_to(transmit, (m,)))
+    return Primitives._trusted(np.full(m, kind), geom.reshape(m, 7), np.full(m, CLUTTER),
+                               np.full(m, material), np.full(m, refl), np.full(m, transmit))
 
 
 def wall(x0, y0, x1, y1, z_bottom, height, thickness=0.3, refl=0.3, material=CONCRETE,

@@ -1,0 +1,107 @@
+"""Speed of the synthetic lidar generator and a comparison of its scans with the real
+KITTI fixture scans (tests/data/kitti).
+
+Run: ``python benchmarks/bench_synth.py [--frames N]``. Prints frames/s for the default
+(HDL-64E-like) and fast sensors with the ratio to the targets (2 and 5 frames/s on one
+core, full frame: scene, scan, labels, files), then a table of scan statistics: point
+count, points per ring, range and reflectance distributions, zero-reflectance share by
+range, and height above ground.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+from detector.kitti import read_velodyne  # noqa: E402
+from detector.synth.lidar import LidarConfig, LidarSimulator  # noqa: E402
+from detector.synth.scenes import random_scene  # noqa: E402
+from detector.synth.writer import frame_rng, write_frame  # noqa: E402
+
+FIXTURES = Path(__file__).resolve().parents[1] / "tests" / "data" / "kitti" / "training"
+TARGETS = {False: 2.0, True: 5.0}
+
+
+def rings(points: np.ndarray) -> np.ndarray:
+    """Ring index of each point of a KITTI-ordered scan (a new ring where the azimuth
+    wraps from +pi to -pi)."""
+    az = np.arctan2(points[:, 1], points[:, 0])
+    jump = np.r_[False, np.diff(az) < -np.pi]
+    return np.cumsum(jump)
+
+
+def stats(points: np.ndarray) -> dict:
+    x, y, z, r = points.T.astype(np.float64)
+    rng = np.linalg.norm(points[:, :3], axis=1)
+    el = np.degrees(np.arctan2(z, np.hypot(x, y)))
+    near = (rng > 4) & (rng < 20)
+    out = {
+        "points": len(points),
+        "elev max/min [deg]": f"{el.max():.1f}/{el.min():.1f}",
+        "range p10/p50/p90 [m]": "/".join(f"{v:.1f}" for v in np.percentile(rng, [10, 50, 90])),
+        "share beyond 40 m": f"{np.mean(rng > 40):.3f}",
+        "refl p25/p50/p75": "/".join(f"{v:.2f}" for v in np.percentile(r, [25, 50, 75])),
+        "refl=0 share 0-20 m": f"{np.mean(r[rng < 20] == 0):.2f}",
+        "refl=0 share 40-80 m": f"{np.mean(r[(rng > 40) & (rng < 80)] == 0):.2f}",
+        "refl p50 ground 4-20 m": f"{np.median(r[near & (z < -1.5)]):.2f}",
+        "share z > -1.2 m": f"{np.mean(z > -1.2):.2f}",
+        "share z > 0.5 m": f"{np.mean(z > 0.5):.3f}",
+    }
+    return out
+
+
+def ring_counts(points, beam=None):
+    ring = rings(points) if beam is None else beam
+    c = np.bincount(ring)
+    return f"{np.median(c):.0f} (p10 {np.percentile(c, 10):.0f}, max {c.max()})"
+
+
+def speed(frames: int, fast: bool, out: Path) -> float:
+    t = time.perf_counter()
+    for i in range(frames):
+        write_frame(out, 0, i, "mixed", fast)
+    return frames / (time.perf_counter() - t)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=20)
+    args = ap.parse_args()
+    print(f"{'sensor':10s} {'frames/s':>9s} {'target':>7s} {'ratio':>6s}")
+    with tempfile.TemporaryDirectory() as tmp:
+        for fast in (False, True):
+            fps = speed(args.frames, fast, Path(tmp) / str(fast))
+            print(f"{'fast' if fast else 'default':10s} {fps:9.2f} {TARGETS[fast]:7.1f} "
+                  f"{fps / TARGETS[fast]:6.2f}")
+
+    cols = {}
+    for f in sorted((FIXTURES / "velodyne").glob("*.bin")):
+        pts = read_velodyne(f)
+        cols[f"real {f.stem}"] = {**stats(pts), "points per ring": ring_counts(pts)}
+    sim = LidarSimulator(LidarConfig())
+    for profile in ("urban", "highway"):
+        all_stats = []
+        for i in range(4):
+            rng = frame_rng(7, i)
+            res = sim.cast(random_scene(rng, profile), rng)
+            all_stats.append({**stats(res.points),
+                              "points per ring": ring_counts(res.points, res.beam)})
+        cols[f"synth {profile} #0"] = all_stats[0]
+        cols[f"synth {profile} #1"] = all_stats[1]
+    keys = list(next(iter(cols.values())))
+    w = 20
+    print()
+    print(f"{'statistic':24s}" + "".join(f"{k:>{w}s}" for k in cols))
+    for k in keys:
+        print(f"{k:24s}" + "".join(f"{str(c[k]):>{w}s}" for c in cols.values()))
+
+
+if __name__ == "__main__":
+    main()
