@@ -28,6 +28,7 @@ from uncertain_objects.calibration import (
     true_parameters,
 )
 from uncertain_objects.hull import confidence_hull, confidence_hulls
+from uncertain_objects.matching import match_boxes
 
 FACTORS = (0.5, 2.0)
 
@@ -467,3 +468,42 @@ def test_scaled_covariance_stays_psd_and_inverts(seed, scales):
     assert w.min() >= -1e-9 * max(w.max(), 1e-300)
     back = scale_covariances(out, 1.0 / np.array(scales))
     np.testing.assert_allclose(back, boxes.cov, rtol=1e-9, atol=1e-15)
+
+
+def test_matched_pipeline_fits_on_matched_pairs_only():
+    """Scenes -> match_boxes -> fit: false positives and misses never enter the fit."""
+    rng = np.random.default_rng(31)
+    means, covs, truths, kept, n_fp, n_miss = [], [], [], [], 0, 0
+    for _ in range(40):  # frames of 6 cars spaced 10 m apart
+        boxes, truth = synthetic(6, rng, 0.5)
+        centre = np.column_stack([np.arange(6) * 10.0, np.zeros(6)])
+        mean = boxes.mean.copy()
+        truth = truth.copy()
+        truth[:, :2] = truth[:, :2] - mean[:, :2] + centre
+        mean[:, :2] = centre
+        gt = true_parameters(truth)[1]
+        keep = rng.uniform(size=6) > 0.1  # misses
+        kept.append(np.flatnonzero(keep))
+        fp = mean[:1].copy()
+        fp[0, :2] = [0.0, 25.0]  # a detection with no object
+        det = UncertainBoxes(np.concatenate([mean[keep], fp]),
+                             cov=np.concatenate([boxes.cov[keep], boxes.cov[:1]]),
+                             scores=rng.uniform(size=int(keep.sum()) + 1))
+        m = match_boxes(det, gt, ["Car"] * 6)
+        n_fp += len(m.unmatched_det)
+        n_miss += len(m.unmatched_gt)
+        means.append(det.mean[m.pairs[:, 0]])
+        covs.append(det.cov[m.pairs[:, 0]])
+        truths.append(gt[m.pairs[:, 1]])
+    matched = UncertainBoxes(np.concatenate(means), cov=np.concatenate(covs))
+    cal = Calibrator.fit(matched, np.concatenate(truths), p_levels=(0.9,))
+    # Every frame's extra detection is a false positive; a true detection whose centre
+    # error exceeds 2 m becomes a false positive and a miss (the radius truncates).
+    assert n_miss == 240 - len(matched)
+    assert n_fp - 40 == len(np.concatenate(kept)) - len(matched)
+    assert cal.pooled.n == len(matched) > 180
+    print("matched", len(matched), "false positives", n_fp, "misses", n_miss,
+          "scales", np.round(cal.pooled.scales, 3), "se", np.round(cal.pooled.scale_se, 3))
+    # (The 2 m cut biases the position scale low; at these spreads by less than its SE.)
+    se = np.array(cal.pooled.scale_se)
+    assert np.all(np.abs(np.array(cal.pooled.scales) - 2.0) < 4 * se)

@@ -23,6 +23,12 @@ must be large. Such boxes overlap their object poorly, and an IoU threshold (0.5
 the easy cases only and the fitted variances too small. The centre radius keeps every
 detection that is plausibly *of* the object, whatever its extent and heading errors,
 while it is still small against typical gaps between objects of one class.
+
+The radius still truncates: a detection whose centre is off by more than it becomes a
+false positive *and* a miss, and position residuals of matched pairs never exceed it.
+Position variances fitted on matched pairs are therefore biased low where the
+position std approaches half the radius; the evaluation reports both unmatched rates
+next to the coverage of matched detections, so such detectors show.
 """
 
 from __future__ import annotations
