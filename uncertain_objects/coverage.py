@@ -12,7 +12,10 @@ from uncertain_objects._validate import check_finite
 from uncertain_objects.boxes import UncertainBox, UncertainBoxes
 from uncertain_objects.hull_joint import DEFAULT_DIRECTIONS, hull_directions, joint_support
 from uncertain_objects.hull_sampled import BISECTION_STEPS, S_HI, S_LO, level_from_s
-from uncertain_objects.support import CONTAINS_RTOL
+
+# Containment tolerance of the search: far below ``Hull.contains``'s, so the hull at the
+# returned level holds the footprint by that test too.
+LEVEL_RTOL = 1e-12
 
 
 def coverage_level(box: UncertainBox | UncertainBoxes, true_corners,
@@ -30,9 +33,10 @@ def coverage_level(box: UncertainBox | UncertainBoxes, true_corners,
     float, or (N,) array. Found by bisection on the nested joint family over
     ``s = log(-log(1 - p))`` with ``p`` in ``[1e-12, 1 - 1e-12]``; the result is the
     bracket's upper end, so the joint hull at the returned level holds the footprint
-    (containment as in ``Hull.contains``), and it exceeds the exact level by at most a
-    relative ``1e-9`` in ``-log(1 - p)``. 0.0 when even the level 1e-12 holds it (e.g. a
-    zero-variance box and its own footprint); 1.0 when the level 1 - 1e-12 does not.
+    (by the support half-planes within ``1e-12`` relative, hence by ``Hull.contains``
+    too), and it exceeds the exact level by at most a relative ``1e-9`` in
+    ``-log(1 - p)``. 0.0 when even the level 1e-12 holds it (e.g. a zero-variance box
+    and its own footprint); 1.0 when the level 1 - 1e-12 does not.
 
     Examples
     --------
@@ -59,7 +63,7 @@ def coverage_level(box: UncertainBox | UncertainBoxes, true_corners,
 
     def holds(s):
         h = joint_support(bs.mean, bs.cov, level_from_s(s), psi)
-        tol = CONTAINS_RTOL * np.maximum(1.0, np.abs(h).max(axis=1, keepdims=True))
+        tol = LEVEL_RTOL * np.maximum(1.0, np.abs(h).max(axis=1, keepdims=True))
         return (d <= h + tol).all(axis=1)
 
     n = len(bs)
