@@ -430,6 +430,7 @@ def test_per_class_fit_and_pooled_fallback():
     (dict(true_corners=np.zeros((5, 6))), "true_corners must have 60 rows"),
     (dict(labels=["Car"] * 59), "labels"),
     (dict(labels="Car"), "labels"),
+    (dict(labels=[1] * 60), "labels"),
     (dict(p_levels=(0.9, 1.0)), "p_levels"),
     (dict(p_levels=()), "p_levels"),
     (dict(min_samples=0), "min_samples"),

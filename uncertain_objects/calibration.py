@@ -533,7 +533,8 @@ class Calibrator:
         true_corners : array_like (K, 4, 2) true footprint corners [m] or (K, 6) true
             parameter vectors, row k the object matched to detection k.
         labels : sequence of K str, optional: classes to fit by (default the boxes'
-            labels; pass the true classes to calibrate by those).
+            labels; pass the true classes to calibrate by those). At run time
+            :meth:`apply` and :meth:`hull` look up each box's own label.
         p_levels : nominal levels that must be available for every class; a class too
             small for the highest one falls back to the pooled fit.
         min_samples : int, classes with fewer matched detections fall back too.
@@ -556,7 +557,8 @@ class Calibrator:
                              f"got {params.shape[0]}")
         if labels is None:
             labels = bx.labels
-        elif isinstance(labels, str) or len(labels) != k:
+        elif (isinstance(labels, str) or len(labels) != k
+              or not all(isinstance(lab, str) for lab in labels)):
             raise ValueError(f"labels must be a sequence of {k} str, got {labels!r}")
         labels = np.array(list(labels), dtype=object)
         levels = _check_p_levels(p_levels)
