@@ -9,9 +9,11 @@ only.
 """
 
 from uncertain_objects.boxes import UncertainBox, UncertainBoxes
+from uncertain_objects.calibration import Calibrator, ClassCalibration, conformal_level
 from uncertain_objects.collision import CollisionChecker, collides, distance
 from uncertain_objects.coverage import coverage_level
 from uncertain_objects.hull import Hull, confidence_hull, confidence_hulls
+from uncertain_objects.matching import DEFAULT_RADIUS, MatchResult, match_boxes, match_detections
 from uncertain_objects.metrics import entropy, multiplicative_std, total_variance
 from uncertain_objects.prediction import predict
 from uncertain_objects.probability import (
@@ -25,6 +27,13 @@ from uncertain_objects.sampling import sample_footprints
 __version__ = "0.1.0"
 
 __all__ = [
+    "DEFAULT_RADIUS",
+    "Calibrator",
+    "ClassCalibration",
+    "MatchResult",
+    "conformal_level",
+    "match_boxes",
+    "match_detections",
     "CollisionChecker",
     "CollisionProbability",
     "Hull",
