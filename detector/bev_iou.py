@@ -25,6 +25,8 @@ _CHUNK = 32768
 # Relative tolerance of the inside test: vertices within it of a clip line count as
 # inside, so rounding noise along shared edges creates no spurious crossings.
 _REL_TOL = 1e-12
+# rotated_nms clips all candidate pairs at once up to this many per box, else per step.
+_NMS_BATCH_PAIRS_PER_BOX = 32
 
 
 def _check_boxes(name: str, boxes) -> np.ndarray:
@@ -144,20 +146,49 @@ def _intersection_area(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+def _half_extents(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Half extents [m] of the axis-aligned bounding boxes of BEV boxes."""
+    c, s = np.abs(np.cos(x[:, 4])), np.abs(np.sin(x[:, 4]))
+    return 0.5 * (x[:, 2] * c + x[:, 3] * s), 0.5 * (x[:, 2] * s + x[:, 3] * c)
+
+
 def _may_overlap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Cheap necessary test for paired boxes: circumscribed circles and bounding boxes."""
     dx, dy = np.abs(a[:, 0] - b[:, 0]), np.abs(a[:, 1] - b[:, 1])
     ra = 0.5 * np.hypot(a[:, 2], a[:, 3])
     rb = 0.5 * np.hypot(b[:, 2], b[:, 3])
     near = dx * dx + dy * dy <= (ra + rb) ** 2
-
-    def half_extents(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        c, s = np.abs(np.cos(x[:, 4])), np.abs(np.sin(x[:, 4]))
-        return 0.5 * (x[:, 2] * c + x[:, 3] * s), 0.5 * (x[:, 2] * s + x[:, 3] * c)
-
-    ax, ay = half_extents(a)
-    bx, by = half_extents(b)
+    ax, ay = _half_extents(a)
+    bx, by = _half_extents(b)
     return near & (dx <= ax + bx) & (dy <= ay + by)
+
+
+def _candidate_pairs(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs (i, j), i-major, of boxes a[i], b[j] that may overlap.
+
+    A sweep along x: b sorted by centre x, each a[i] takes the b within reach of its
+    bounding box (its half extent plus the largest of b's), then :func:`_may_overlap`
+    keeps the pairs whose circles and bounding boxes meet.
+    """
+    n = len(a)
+    if n == 0 or len(b) == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    ahx = _half_extents(a)[0]
+    bhx = _half_extents(b)[0]
+    order = np.argsort(b[:, 0], kind="stable")
+    bxs = b[order, 0]
+    reach = ahx + bhx.max()
+    lo = np.searchsorted(bxs, a[:, 0] - reach, side="left")
+    hi = np.searchsorted(bxs, a[:, 0] + reach, side="right")
+    counts = hi - lo
+    ia = np.repeat(np.arange(n), counts)
+    first = np.repeat(lo - (np.cumsum(counts) - counts), counts)
+    jb = order[first + np.arange(ia.size)]
+    keep = _may_overlap(a[ia], b[jb])
+    ia, jb = ia[keep], jb[keep]
+    # i-major, j ascending within a row (the sweep gives x order).
+    resort = np.lexsort((jb, ia))
+    return ia[resort], jb[resort]
 
 
 def _paired_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -212,12 +243,10 @@ def bev_iou(a, b) -> np.ndarray:
     """
     a = _check_boxes("a", a)
     b = _check_boxes("b", b)
-    n, m = len(a), len(b)
-    out = np.zeros((n, m))
-    if n == 0 or m == 0:
-        return out
-    ia, ib = np.divmod(np.arange(n * m), m)
-    return _paired_iou(a[ia], b[ib]).reshape(n, m)
+    out = np.zeros((len(a), len(b)))
+    ia, ib = _candidate_pairs(a, b)
+    out[ia, ib] = _paired_iou(a[ia], b[ib])
+    return out
 
 
 def rotated_nms(boxes, scores, iou_threshold: float) -> np.ndarray:
@@ -225,7 +254,10 @@ def rotated_nms(boxes, scores, iou_threshold: float) -> np.ndarray:
 
     The highest-scoring remaining box is kept and every remaining box whose IoU with it
     exceeds ``iou_threshold`` is dropped, until none remain; ties in score keep the
-    earlier index first.
+    earlier index first. Candidate neighbours are found once for all boxes (a sweep
+    with circle and bounding-box tests). When they are few, all candidate pairs are
+    clipped in one batch; in dense clusters each kept box clips only its remaining
+    neighbours, so suppressed boxes cost nothing more.
 
     Parameters
     ----------
@@ -247,13 +279,31 @@ def rotated_nms(boxes, scores, iou_threshold: float) -> np.ndarray:
     if not (0.0 <= thr <= 1.0):
         raise ValueError(f"iou_threshold must lie in [0, 1], got {iou_threshold!r}")
     order = np.argsort(-s, kind="stable")
+    bo = b[order]
+    n = len(bo)
+    # Candidate neighbours (circles and bounding boxes meet) of every box among the
+    # boxes after it in score order, found once by a sweep.
+    ii, jj = _candidate_pairs(bo, bo)
+    later = jj > ii
+    ii, jj = ii[later], jj[later]
+    batched = ii.size <= _NMS_BATCH_PAIRS_PER_BOX * n
+    if batched:  # few candidates: clip them all at once, keep the suppressing pairs
+        hit = _paired_iou(bo[ii], bo[jj]) > thr
+        ii, jj = ii[hit], jj[hit]
+    starts = np.searchsorted(ii, np.arange(n + 1))
+    suppressed = np.zeros(n, dtype=bool)
     kept: list[int] = []
-    while order.size:
-        top = order[0]
-        kept.append(int(top))
-        rest = order[1:]
-        if rest.size == 0:
-            break
-        iou = _paired_iou(np.repeat(b[top:top + 1], rest.size, axis=0), b[rest])
-        order = rest[iou <= thr]
-    return np.asarray(kept, dtype=np.int64)
+    for i in range(n):
+        if suppressed[i]:
+            continue
+        kept.append(i)
+        nb = jj[starts[i]:starts[i + 1]]
+        if batched:
+            suppressed[nb] = True
+            continue
+        # Dense clusters: clip only the kept box's still unsuppressed neighbours.
+        nb = nb[~suppressed[nb]]
+        if nb.size:
+            iou = _paired_iou(np.repeat(bo[i:i + 1], nb.size, axis=0), bo[nb])
+            suppressed[nb[iou > thr]] = True
+    return order[np.asarray(kept, dtype=np.int64)]

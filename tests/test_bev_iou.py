@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from shapely.geometry import Polygon
 
+import detector.bev_iou as bev_iou_module
 from detector.bev_iou import bev_corners, bev_iou, bev_iou_paired, rotated_nms
 
 
@@ -125,9 +126,14 @@ def test_nms_hand_case():
     # at 0.5 nothing overlaps 1 enough; 4 (0.8) kills 0 (IoU 3.8/4.2); 2 survives 4 (0.2/7.8)
     assert rotated_nms(boxes, scores, 0.5).tolist() == [1, 4, 2, 3]
     assert rotated_nms(boxes[:0], scores[:0], 0.5).tolist() == []
+    # equal scores: the earlier index wins
+    assert rotated_nms(boxes[[0, 4]], [0.5, 0.5], 0.5).tolist() == [0]
 
 
-def test_nms_matches_reference_greedy():
+@pytest.mark.parametrize("pairs_per_box", [0, 10**9])
+def test_nms_matches_reference_greedy(pairs_per_box, monkeypatch):
+    # Both strategies (per-step clipping and all candidate pairs at once) are exact.
+    monkeypatch.setattr(bev_iou_module, "_NMS_BATCH_PAIRS_PER_BOX", pairs_per_box)
     rng = np.random.default_rng(11)
     boxes = _random_boxes(rng, 120, spread=6.0)
     scores = rng.permutation(120) / 120.0
