@@ -2,10 +2,10 @@
 KITTI fixture scans (tests/data/kitti).
 
 Run: ``python benchmarks/bench_synth.py [--frames N]``. Prints frames/s for the default
-(HDL-64E-like) and fast sensors with the ratio to the targets (2 and 5 frames/s on one
-core, full frame: scene, scan, labels, files), then a table of scan statistics: point
-count, points per ring, range and reflectance distributions, zero-reflectance share by
-range, and height above ground.
+(HDL-64E-like) and fast sensors, wall-clock and per CPU second, with the ratio to the
+targets (2 and 5 frames/s on one core, full frame: scene, scan, labels, files), then a
+table of scan statistics: point count, points per ring, range and reflectance
+distributions, zero-reflectance share by range, and height above ground.
 """
 
 from __future__ import annotations
@@ -63,23 +63,27 @@ def ring_counts(points, beam=None):
     return f"{np.median(c):.0f} (p10 {np.percentile(c, 10):.0f}, max {c.max()})"
 
 
-def speed(frames: int, fast: bool, out: Path) -> float:
-    t = time.perf_counter()
+def speed(frames: int, fast: bool, out: Path) -> tuple[float, float]:
+    """Frames per wall-clock second and per CPU second of this process (the second is
+    the one-core rate even when other jobs share the machine)."""
+    t, c = time.perf_counter(), time.process_time()
     for i in range(frames):
         write_frame(out, 0, i, "mixed", fast)
-    return frames / (time.perf_counter() - t)
+    return frames / (time.perf_counter() - t), frames / (time.process_time() - c)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=20)
     args = ap.parse_args()
-    print(f"{'sensor':10s} {'frames/s':>9s} {'target':>7s} {'ratio':>6s}")
+    print(f"{'sensor':10s} {'frames/s':>9s} {'per CPU s':>10s} {'target':>7s} {'ratio':>6s}")
     with tempfile.TemporaryDirectory() as tmp:
         for fast in (False, True):
-            fps = speed(args.frames, fast, Path(tmp) / str(fast))
-            print(f"{'fast' if fast else 'default':10s} {fps:9.2f} {TARGETS[fast]:7.1f} "
-                  f"{fps / TARGETS[fast]:6.2f}")
+            fps, cps = speed(args.frames, fast, Path(tmp) / str(fast))
+            print(f"{'fast' if fast else 'default':10s} {fps:9.2f} {cps:10.2f} "
+                  f"{TARGETS[fast]:7.1f} {cps / TARGETS[fast]:6.2f}")
+    print(f"(ratio = frames per CPU second / target; load average {os.getloadavg()[0]:.1f} "
+          f"on {os.cpu_count()} cores)")
 
     cols = {}
     for f in sorted((FIXTURES / "velodyne").glob("*.bin")):

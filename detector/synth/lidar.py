@@ -31,6 +31,9 @@ from detector.synth.shapes import (
 GROUND = -1
 """Owner code of ground returns (objects are 0..N-1, clutter ``shapes.CLUTTER``)."""
 NO_RETURN = -3
+MIXED = -4
+"""Owner code of mixed-pixel returns: a beam split over a depth edge reports a range
+between the two surfaces, a point on neither."""
 
 
 def _range_pair(name: str, v) -> tuple[float, float]:
@@ -54,6 +57,9 @@ class Ground:
     road_reflectance, side_reflectance, marking_reflectance : base reflectances [0, 1].
     marking_offsets : lateral offsets of lane lines (road frame) [m], 0.15 m wide.
     marking_dashed : one bool per line: dashed (3 m on, 6 m off) or solid.
+    roughness : amplitude of a smooth undulation of the surface about the plane [m].
+    roughness_wavelength, roughness_phase : its wavelengths [m] and phases [rad] along
+        x and y.
     """
 
     z0: float = -1.73
@@ -66,6 +72,9 @@ class Ground:
     marking_reflectance: float = 0.75
     marking_offsets: tuple[float, ...] = ()
     marking_dashed: tuple[bool, ...] = ()
+    roughness: float = 0.0
+    roughness_wavelength: tuple[float, float] = (15.0, 9.0)
+    roughness_phase: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.z0) and -10 < self.z0 < 0):
@@ -75,10 +84,24 @@ class Ground:
         if len(self.marking_offsets) != len(self.marking_dashed):
             raise ValueError("Ground.marking_dashed needs one entry per marking offset, got "
                              f"{len(self.marking_dashed)} for {len(self.marking_offsets)}")
+        if not (0 <= self.roughness <= 0.2):
+            raise ValueError(f"Ground.roughness must lie in [0, 0.2] m, got {self.roughness!r}")
+        if not all(w > 0 for w in self.roughness_wavelength):
+            raise ValueError("Ground.roughness_wavelength must be positive, got "
+                             f"{self.roughness_wavelength!r}")
 
     def height(self, x, y) -> np.ndarray:
-        """Ground height [m] at sensor-frame (x, y)."""
-        return self.z0 + self.slope[0] * np.asarray(x) + self.slope[1] * np.asarray(y)
+        """Ground height [m] at sensor-frame (x, y): the plane plus the undulation."""
+        x, y = np.asarray(x), np.asarray(y)
+        return self.z0 + self.slope[0] * x + self.slope[1] * y + self.bump(x, y)
+
+    def bump(self, x, y) -> np.ndarray:
+        """The undulation about the plane [m] at (x, y)."""
+        if self.roughness == 0:
+            return np.zeros(np.broadcast(np.asarray(x), np.asarray(y)).shape)
+        (lx, ly), (px, py) = self.roughness_wavelength, self.roughness_phase
+        return self.roughness * np.sin(2 * np.pi * np.asarray(x) / lx + px) * np.cos(
+            2 * np.pi * np.asarray(y) / ly + py)
 
     def reflectance(self, x, y) -> np.ndarray:
         """Base reflectance of the ground surface at (x, y)."""
@@ -121,6 +144,8 @@ class LidarConfig:
     zero_floor : returns weaker than this read 0 (as KITTI's many zero reflectances).
     grazing_dropout : drop-out probability at grazing incidence.
     far_range : range [m] where a return of reflectance 0.3 is lost half the time.
+    mixed_pixel_prob : probability that a ray at a depth edge (range jump over 0.5 m to
+        the previous column) returns a range between the two surfaces.
 
     Examples
     --------
@@ -147,6 +172,7 @@ class LidarConfig:
     zero_floor: tuple[float, float] = (0.03, 0.07)
     grazing_dropout: float = 0.3
     far_range: tuple[float, float] = (70.0, 90.0)
+    mixed_pixel_prob: tuple[float, float] = (0.05, 0.3)
     _elev: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -167,7 +193,7 @@ class LidarConfig:
             raise ValueError("LidarConfig needs 0 <= min_range < max_range, got "
                              f"{self.min_range!r}, {self.max_range!r}")
         for name in ("range_noise_std", "dropout_rate", "intensity_scale",
-                     "range_attenuation", "zero_floor", "far_range"):
+                     "range_attenuation", "zero_floor", "far_range", "mixed_pixel_prob"):
             object.__setattr__(self, name, _range_pair(name, getattr(self, name)))
         if self.dropout_rate[1] >= 1:
             raise ValueError(f"LidarConfig.dropout_rate must stay below 1, got "
@@ -196,7 +222,8 @@ class LidarConfig:
                        elevation_jitter_deg=0.0, dropout_rate=(0.0, 0.0),
                        intensity_scale=(1.0, 1.0), beam_gain_std=0.0, intensity_noise=0.0,
                        range_attenuation=(0.0, 0.0), zero_floor=(0.0, 0.0),
-                       grazing_dropout=0.0, far_range=(1e6, 1e6))
+                       grazing_dropout=0.0, far_range=(1e6, 1e6),
+                       mixed_pixel_prob=(0.0, 0.0))
 
     @property
     def n_columns(self) -> int:
@@ -216,7 +243,8 @@ class ScanResult:
     ----------
     points : (P, 4) float32 ``[x, y, z, reflectance]``, sensor frame, ordered by beam
         (top first) and then azimuth (counter-clockwise from +x), as KITTI's scans.
-    owner : (P,) int64: labelled object index, ``GROUND`` or ``shapes.CLUTTER``.
+    owner : (P,) int64: labelled object index, ``GROUND``, ``shapes.CLUTTER`` or
+        ``MIXED``.
     beam : (P,) int16 beam (ring) index, 0 the top beam.
     ray : (P,) int64 flat ray index ``beam * n_columns + column``.
     reach : (N,) rays whose path meets the object's shapes (any range, before drop-out).
@@ -361,6 +389,11 @@ class LidarSimulator:
         with np.errstate(divide="ignore"):
             t_g = np.where(denom < 0, ground.z0 / denom, np.inf)
         t_best = np.where(t_g <= cfg.max_range * 1.05, t_g, np.inf)
+        if ground.roughness > 0:  # first-order move of the plane hit along the ray
+            hit_g = np.flatnonzero(np.isfinite(t_best))
+            tg = t_best[hit_g]
+            bump = ground.bump(dirs[hit_g, 0] * tg, dirs[hit_g, 1] * tg)
+            t_best[hit_g] = tg + np.clip(bump / denom[hit_g], -2.0, 2.0)
         owner = np.where(np.isfinite(t_best), GROUND, NO_RETURN).astype(np.int64)
         prim_best = np.full(n_rays, -1, np.int64)
         cos_best = np.abs(denom) / np.sqrt(1.0 + sx * sx + sy * sy)
@@ -416,6 +449,17 @@ class LidarSimulator:
                 cos_best[ridx] = cs[better]
 
         reach, blocked = self._visibility(n_obj, n_rays, rec_o, rec_r, rec_t, t_best, owner)
+        p_mix = rng.uniform(*cfg.mixed_pixel_prob)
+        if p_mix > 0:
+            tg = t_best.reshape(n_b, n_c)
+            left = np.roll(tg, 1, axis=1)
+            with np.errstate(invalid="ignore"):
+                edge = np.isfinite(tg) & np.isfinite(left) & (np.abs(tg - left) > 0.5)
+            mix = np.flatnonzero(edge.ravel())
+            mix = mix[rng.random(len(mix)) < p_mix]
+            left = left.ravel()[mix]
+            t_best[mix] += rng.uniform(0.1, 0.9, len(mix)) * (left - t_best[mix])
+            owner[mix] = MIXED
         return self._returns(rng, prims, ground, el, dirs, t_best, owner, prim_best, cos_best,
                              reach, blocked, n_obj)
 

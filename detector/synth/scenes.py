@@ -498,7 +498,11 @@ def _ground(rng, offset, half_width, yaw, markings) -> Ground:
                   side_reflectance=rng.uniform(0.25, 0.55),
                   marking_reflectance=rng.uniform(0.6, 0.95),
                   marking_offsets=tuple(float(m[0]) for m in markings),
-                  marking_dashed=tuple(bool(m[1]) for m in markings))
+                  marking_dashed=tuple(bool(m[1]) for m in markings),
+                  roughness=float(rng.uniform(0.0, 0.05)),
+                  roughness_wavelength=(float(rng.uniform(6, 30)), float(rng.uniform(4, 20))),
+                  roughness_phase=(float(rng.uniform(0, 2 * np.pi)),
+                                   float(rng.uniform(0, 2 * np.pi))))
 
 
 def highway_scene(rng) -> Scene:

@@ -14,11 +14,12 @@ reflectance in [0, 1] and a transmission probability (glass, spokes, foliage: th
 of rays that pass through it).
 
 Objects are built inside their label box ``[x, y, z, l, w, h, yaw]`` (z the box's
-vertical centre), so the label encloses every return: a car is wheels, a lower body, a
-glazed cabin under a roof, number plates and rear lights; a van a tall body with a
-lower bonnet; a pedestrian legs (cylinders, in stride), an ellipsoid torso, arms and a
-head; a cyclist two spoked wheels, a frame and a rider. Per-object shape parameters in
-[0, 1] (``shape_params``, 6 columns) vary cabin length, beltline, stride and so on.
+vertical centre), so the label encloses every return: a car is wheels, a lower body
+with chamfered corners, a glazed cabin under a roof, number plates and rear lights; a
+van a tall body with a lower bonnet; a pedestrian legs (cylinders, in stride), an
+ellipsoid torso, arms and a head; a cyclist two spoked wheels, a frame and a rider.
+Per-object shape parameters in [0, 1] (``shape_params``, 6 columns) vary cabin length,
+beltline, chamfer, stride and so on.
 """
 
 from __future__ import annotations
@@ -162,8 +163,11 @@ def _car(b: _Builder, l, w, h, u, paint, owner, van: bool) -> None:
               (0.06, w / 2 - 0.02, (h * 0.92 - belt) / 2), owner, GLASS, 0.05, 0.6)
     else:
         belt = h * (0.48 + 0.1 * u[4])               # beltline height [m]
-        b.add(BOX, (0.0, 0.0, (clear + belt) / 2),
-              (l / 2 - 0.02, w / 2, (belt - clear) / 2), owner, PAINT, paint)
+        # lower body with chamfered corners: the union of a long narrow and a short wide box
+        ch = 0.1 + 0.15 * u[5]
+        for hx, hy in ((l / 2 - 0.02, w / 2 - ch), (l / 2 - 0.02 - ch, w / 2)):
+            b.add(BOX, (0.0, 0.0, (clear + belt) / 2), (hx, hy, (belt - clear) / 2), owner,
+                  PAINT, paint)
         cab_l = l * (0.42 + 0.16 * u[3])
         cab_x = -l * (0.02 + 0.08 * u[5])
         roof_t = 0.07
@@ -177,8 +181,9 @@ def _car(b: _Builder, l, w, h, u, paint, owner, van: bool) -> None:
         b.add(BOX, (sx * (l / 2 - 0.015), 0.0, plate_z), (0.015, 0.26, 0.06), owner, PLATE,
               0.95)
     light_z = belt - 0.12
+    light_y = w / 2 - (0.1 + 0.15 * u[5] if not van else 0.0) - 0.12
     for sy in (-1.0, 1.0):
-        b.add(BOX, (-(l / 2 - 0.015), sy * (w / 2 - 0.18), light_z), (0.015, 0.14, 0.06),
+        b.add(BOX, (-(l / 2 - 0.015), sy * light_y, light_z), (0.015, 0.1, 0.06),
               owner, LIGHT, 0.8)
 
 
