@@ -246,6 +246,16 @@ def signed_distance(a: object, b: object) -> float:
     return float(d)
 
 
+def _running_extrema(xs: np.ndarray, ys: np.ndarray, nx, ny) -> tuple[np.ndarray, np.ndarray]:
+    """Min and max over vertices of ``x nx + y ny``; xs, ys (M, N) vertex-major."""
+    lo = hi = xs[0] * nx + ys[0] * ny
+    for m in range(1, len(xs)):
+        v = xs[m] * nx + ys[m] * ny
+        lo = np.minimum(lo, v)
+        hi = np.maximum(hi, v)
+    return lo, hi
+
+
 def intersects_many(poly: np.ndarray, others: np.ndarray) -> np.ndarray:
     """Separating-axis test of one convex polygon against many, all at once.
 
@@ -261,29 +271,74 @@ def intersects_many(poly: np.ndarray, others: np.ndarray) -> np.ndarray:
     -------
     numpy.ndarray of bool, shape (N,)
         True where the polygons meet (touching counts as meeting).
+
+    Notes
+    -----
+    Works on vertex-major (M, N) coordinate rows so every operation is a long
+    contiguous vector operation; the cost is O(N (K + M) (K + M)) with small constants.
     """
     poly = np.asarray(poly, dtype=np.float64)
     others = np.asarray(others, dtype=np.float64)
     if others.ndim != 3 or others.shape[2] != 2:
         raise ValueError(f"others must have shape (N, M, 2), got {others.shape}")
-    # Axes of poly: (K, 2); projections of others onto them (N, K, M).
-    n_p = np.stack([np.roll(poly, -1, 0)[:, 1] - poly[:, 1],
-                    poly[:, 0] - np.roll(poly, -1, 0)[:, 0]], axis=-1)
-    proj_p = poly @ n_p.T  # (K_vertices, K_axes)
-    p_lo, p_hi = proj_p.min(axis=0), proj_p.max(axis=0)
-    proj_o = np.einsum("nmd,kd->nkm", others, n_p)
-    apart = (proj_o.min(axis=2) > p_hi) | (proj_o.max(axis=2) < p_lo)
-    separated = apart.any(axis=1)
-    # Axes of the others: edge normals (orientation does not matter for an interval test).
-    e = np.roll(others, -1, axis=1) - others
-    n_o = np.stack([e[..., 1], -e[..., 0]], axis=-1)  # (N, M, 2)
-    proj_oo = np.einsum("nmd,njd->njm", others, n_o)  # (N, axes M, vertices M)
-    proj_po = np.einsum("kd,njd->njk", poly, n_o)  # (N, axes M, vertices K)
-    apart_o = (proj_po.min(axis=2) > proj_oo.max(axis=2)) | (
-        proj_po.max(axis=2) < proj_oo.min(axis=2)
-    )
-    separated |= apart_o.any(axis=1)
+    n, m_count = others.shape[:2]
+    if n == 0:
+        return np.zeros(0, dtype=bool)
+    xs = np.ascontiguousarray(others[:, :, 0].T)
+    ys = np.ascontiguousarray(others[:, :, 1].T)
+    separated = np.zeros(n, dtype=bool)
+    # Axes of poly: its edge normals; poly's own extent along each is a constant.
+    e = np.roll(poly, -1, axis=0) - poly
+    normals = np.column_stack([e[:, 1], -e[:, 0]])
+    proj = poly @ normals.T  # (vertices, axes)
+    p_lo, p_hi = proj.min(axis=0), proj.max(axis=0)
+    for k in range(len(poly)):
+        lo, hi = _running_extrema(xs, ys, normals[k, 0], normals[k, 1])
+        separated |= (lo > p_hi[k]) | (hi < p_lo[k])
+    # Axes of the others: edge normals, one (N,) vector pair per edge.
+    px, py = poly[:, 0], poly[:, 1]
+    for m in range(m_count):
+        m2 = (m + 1) % m_count
+        nx = ys[m2] - ys[m]
+        ny = xs[m] - xs[m2]
+        lo, hi = _running_extrema(xs, ys, nx, ny)
+        if len(poly) <= 16:
+            q_lo, q_hi = _running_extrema(px[:, None], py[:, None], nx, ny)
+        else:
+            q = np.outer(nx, px) + np.outer(ny, py)
+            q_lo, q_hi = q.min(axis=1), q.max(axis=1)
+        separated |= (q_lo > hi) | (q_hi < lo)
     return ~separated
+
+
+def max_separation_many(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise :func:`max_separation` of polygon batches [m].
+
+    Parameters
+    ----------
+    a : numpy.ndarray, shape (B, Ka, 2)
+    b : numpy.ndarray, shape (B, Kb, 2)
+        Counter-clockwise convex polygons; repeated vertices (zero-length edges, for
+        example padding) are allowed and ignored as axes.
+
+    Returns
+    -------
+    numpy.ndarray, shape (B,)
+        Positive where row i's polygons are apart (a lower bound of their distance),
+        zero or negative where they touch or overlap.
+    """
+
+    def gaps(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        e = np.roll(p, -1, axis=1) - p
+        nrm = np.stack([e[..., 1], -e[..., 0]], axis=-1)
+        length = np.linalg.norm(nrm, axis=-1)
+        ok = length > 0
+        nrm = nrm / np.where(ok, length, 1.0)[..., None]
+        own = np.einsum("bkd,bkd->bk", nrm, p)  # the edge's own offset = max over p
+        other = np.einsum("bkd,bjd->bkj", nrm, q).min(axis=2)
+        return np.where(ok, other - own, -np.inf).max(axis=1)
+
+    return np.maximum(gaps(a, b), gaps(b, a))
 
 
 def swept_polygon(a: np.ndarray, b: np.ndarray) -> np.ndarray:

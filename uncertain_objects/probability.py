@@ -1,18 +1,381 @@
-"""Placeholder: replaced by its implementation (issue 2)."""
+"""Collision probabilities: Monte Carlo estimates with intervals, and proven upper bounds.
+
+Under an uncertain object's model (a Gaussian over ``[x, y, log l, log w, sin 2phi,
+cos 2phi]``, sensor frame), the probability that an ego footprint E meets the object's
+footprint is
+
+- estimated by :func:`collision_probability`, sampling footprints and testing them all
+  against E at once (separating axes in numpy), with a Clopper-Pearson interval;
+- bounded from above by :func:`collision_probability_bound`: if the joint p-confidence
+  hull misses E, then P(E meets the object) <= 1 - p, so the bound is 1 - p_lo for the
+  highest level p_lo found (by bisection over the nested joint family) whose hull misses
+  E. The bound holds exactly as far as the joint hull's proven coverage does;
+- summed over a plan by :func:`risk_bound` (union bound over objects and time steps).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+from scipy import stats
+
+from uncertain_objects._validate import as_rng, check_probability
+from uncertain_objects.boxes import UncertainBox, UncertainBoxes, box_corners
+from uncertain_objects.geometry import (
+    as_polygon,
+    intersects_many,
+    max_separation_many,
+    swept_polygon,
+)
+from uncertain_objects.sampling import sample_footprints
+
+#: Smallest level tried by the bound's bisection: a hull at this level that still meets
+#: the ego gives the bound 1.
+P_MIN = 1e-6
+#: Largest level tried: an ego missing even this hull gets the bound 1 - P_MAX.
+P_MAX = 1.0 - 1e-12
+#: Levels evaluated per pair in each round of the bound's search.
+LEVELS_PER_ROUND = 24
+# Samples per chunk in collision_probability (bounds memory at ~50 MB).
+_CHUNK = 50_000
 
 
-class CollisionProbability:
-    def __init__(self, *a, **k):
-        raise NotImplementedError("CollisionProbability")
+class CollisionProbability(NamedTuple):
+    """A Monte Carlo collision probability.
+
+    Attributes
+    ----------
+    estimate : float
+        Fraction of sampled footprints meeting the ego footprint.
+    low, high : float
+        Clopper-Pearson interval at the requested confidence (95% by default).
+    n : int
+        Number of samples.
+    """
+
+    estimate: float
+    low: float
+    high: float
+    n: int
 
 
-def collision_probability(*a, **k):
-    raise NotImplementedError("collision_probability")
+def clopper_pearson(k: int | np.ndarray, n: int | np.ndarray, confidence: float = 0.95):
+    """Exact (Clopper-Pearson) two-sided interval for a binomial proportion.
+
+    Parameters
+    ----------
+    k, n : int or array_like
+        Successes and trials (broadcast together).
+    confidence : float
+        Two-sided level in (0, 1).
+
+    Returns
+    -------
+    (low, high) : floats or arrays
+        ``low = 0`` where ``k = 0`` and ``high = 1`` where ``k = n``.
+
+    Examples
+    --------
+    >>> lo, hi = clopper_pearson(0, 100)
+    >>> float(lo), round(float(hi), 4)
+    (0.0, 0.0362)
+    """
+    confidence = check_probability("confidence", confidence)
+    k = np.asarray(k, dtype=np.float64)
+    n = np.asarray(n, dtype=np.float64)
+    alpha = 1.0 - confidence
+    with np.errstate(invalid="ignore", divide="ignore"):
+        low = np.where(k > 0, stats.beta.ppf(alpha / 2, k, n - k + 1), 0.0)
+        high = np.where(k < n, stats.beta.ppf(1 - alpha / 2, k + 1, n - k), 1.0)
+    if low.ndim == 0:
+        return float(low), float(high)
+    return low, high
 
 
-def collision_probability_bound(*a, **k):
-    raise NotImplementedError("collision_probability_bound")
+def _check_box(box: object, name: str = "box") -> UncertainBox:
+    if not isinstance(box, UncertainBox):
+        raise ValueError(f"{name} must be an UncertainBox, got {type(box).__name__}")
+    return box
 
 
-def risk_bound(*a, **k):
-    raise NotImplementedError("risk_bound")
+def collision_probability(ego: object, box: UncertainBox, n_samples: int = 100_000,
+                          rng: np.random.Generator | int | None = None,
+                          confidence: float = 0.95) -> CollisionProbability:
+    """Monte Carlo probability that the ego footprint meets the object's footprint.
+
+    Parameters
+    ----------
+    ego : Hull, shapely.Polygon or array_like, shape (K, 2)
+        Convex ego footprint [m], sensor frame.
+    box : UncertainBox
+        The uncertain object.
+    n_samples : int
+        Number of footprints drawn from the object's distribution.
+    rng : numpy Generator, int seed or None
+    confidence : float
+        Level of the two-sided Clopper-Pearson interval.
+
+    Returns
+    -------
+    CollisionProbability
+        (estimate, low, high, n). Touching counts as meeting.
+
+    Examples
+    --------
+    >>> b = UncertainBox([0, 0, np.log(4), np.log(2), 0, 1], var=[1, 1, 0, 0, 0, 0])
+    >>> r = collision_probability([[5, -1], [7, -1], [7, 1], [5, 1]], b, 10_000, rng=0)
+    >>> r.low <= r.estimate <= r.high
+    True
+    """
+    poly = as_polygon(ego, "ego")
+    box = _check_box(box)
+    if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or (
+        n_samples < 1
+    ):
+        raise ValueError(f"n_samples must be a positive int, got {n_samples!r}")
+    rng = as_rng(rng)
+    hits = 0
+    left = int(n_samples)
+    while left > 0:
+        m = min(left, _CHUNK)
+        hits += int(intersects_many(poly, sample_footprints(box, m, rng)).sum())
+        left -= m
+    low, high = clopper_pearson(hits, n_samples, confidence)
+    return CollisionProbability(hits / n_samples, low, high, int(n_samples))
+
+
+def _pad(polys: list[np.ndarray]) -> np.ndarray:
+    """Stack polygons (K_i, 2) into (B, K, 2), repeating each one's last vertex."""
+    k = max(len(q) for q in polys)
+    out = np.empty((len(polys), k, 2))
+    for i, q in enumerate(polys):
+        out[i, : len(q)] = q
+        out[i, len(q):] = q[-1]
+    return out
+
+
+def _as_batch(boxes: object, name: str) -> UncertainBoxes:
+    if isinstance(boxes, UncertainBoxes):
+        return boxes
+    if isinstance(boxes, UncertainBox):
+        return UncertainBoxes.from_list([boxes])
+    try:
+        items = list(boxes)
+    except TypeError:
+        raise ValueError(f"{name} must be UncertainBoxes or a sequence of UncertainBox, "
+                         f"got {type(boxes).__name__}") from None
+    for j, b in enumerate(items):
+        _check_box(b, f"{name}[{j}]")
+    return UncertainBoxes.from_list(items)
+
+
+def _bounds(egos: np.ndarray, mean: np.ndarray, cov: np.ndarray, rtol: float) -> np.ndarray:
+    """Bounds (B,) for padded CCW ego polygons (B, K, 2) against boxes (B, 6), (B, 6, 6).
+
+    Search on u = log(1 - p): after the end levels P_MIN and P_MAX, each round evaluates
+    the joint hulls of every open pair at LEVELS_PER_ROUND levels inside its bracket in
+    one vectorised call, keeping the highest level whose hull misses the ego and the
+    next one above it, which meets it.
+    """
+    from uncertain_objects.hull_joint import joint_vertices
+
+    n = len(mean)
+    out = np.ones(n)
+    if n == 0:
+        return out
+    # A clear positive gap on some axis, well above round-off: verified apart.
+    margin = 1e-12 * (1.0 + np.abs(egos).max(axis=(1, 2)))
+    median = box_corners(mean[:, 0], mean[:, 1], 0.5 * np.arctan2(mean[:, 4], mean[:, 5]),
+                         np.exp(mean[:, 2]), np.exp(mean[:, 3]))
+    open_ = max_separation_many(egos, median) > margin  # the median box itself misses
+
+    def misses(idx: np.ndarray, u: np.ndarray) -> np.ndarray:
+        rows = np.repeat(idx, u.shape[1])
+        verts = joint_vertices(mean[rows], cov[rows], -np.expm1(u.ravel()))
+        return (max_separation_many(egos[rows], verts) > margin[rows]).reshape(u.shape)
+
+    u_lo = np.full(n, np.log1p(-P_MIN))  # highest u (lowest p) known to miss
+    u_hi = np.full(n, np.log1p(-P_MAX))  # lowest u (highest p) known to meet
+    # Round 0: the end levels. Far objects (missing even the P_MAX hull) stop here.
+    idx = np.flatnonzero(open_)
+    if len(idx):
+        ends = misses(idx, np.column_stack([u_lo[idx], u_hi[idx]]))
+        out[idx[ends[:, 1]]] = 1.0 - P_MAX
+        open_[idx[ends[:, 1] | ~ends[:, 0]]] = False  # ~ends[:, 0]: bound 1
+    t = np.linspace(0.0, 1.0, LEVELS_PER_ROUND + 2)[1:-1]
+    while open_.any():
+        idx = np.flatnonzero(open_)
+        u = u_lo[idx, None] + (u_hi[idx] - u_lo[idx])[:, None] * t[None, :]  # (I, L)
+        miss = misses(idx, u)
+        # Highest-p level that misses (the bracket's low end is a known miss, its high
+        # end a known hit).
+        seq_u = np.column_stack([u_lo[idx], u, u_hi[idx]])
+        seq_miss = np.column_stack([np.ones(len(idx), bool), miss, np.zeros(len(idx), bool)])
+        j = seq_miss.shape[1] - 1 - np.argmax(seq_miss[:, ::-1], axis=1)
+        rows = np.arange(len(idx))
+        u_lo[idx] = seq_u[rows, j]
+        u_hi[idx] = seq_u[rows, j + 1]
+        converged = u_lo[idx] - u_hi[idx] <= np.log1p(rtol)
+        out[idx[converged]] = np.exp(u_lo[idx[converged]])
+        open_[idx[converged]] = False
+    return out
+
+
+def _check_rtol(rtol: object) -> float:
+    if isinstance(rtol, bool) or not isinstance(rtol, (int, float)) or not (
+        np.isfinite(rtol) and rtol > 0
+    ):
+        raise ValueError(f"rtol must be a positive number, got {rtol!r}")
+    return float(rtol)
+
+
+def collision_probability_bounds(egos: Sequence, boxes: UncertainBoxes | Sequence,
+                                 rtol: float = 0.01) -> np.ndarray:
+    """Row-wise :func:`collision_probability_bound` of paired egos and boxes.
+
+    Parameters
+    ----------
+    egos : sequence of B convex polygons (Hull, shapely.Polygon or (K, 2) vertices) [m]
+    boxes : UncertainBoxes or a sequence of B UncertainBox
+    rtol : float
+
+    Returns
+    -------
+    numpy.ndarray, shape (B,)
+    """
+    rtol = _check_rtol(rtol)
+    polys = [as_polygon(e, f"egos[{i}]") for i, e in enumerate(egos)]
+    batch = _as_batch(boxes, "boxes")
+    if len(polys) != len(batch):
+        raise ValueError(f"egos and boxes differ in length: {len(polys)} != {len(batch)}")
+    if not polys:
+        return np.zeros(0)
+    return _bounds(_pad(polys), batch.mean, batch.cov, rtol)
+
+
+def collision_probability_bound(ego: object, box: UncertainBox, rtol: float = 0.01) -> float:
+    """Upper bound on the probability that the ego footprint meets the object.
+
+    The bound is ``1 - p_lo`` where ``p_lo`` is the highest level found whose joint
+    confidence hull misses the ego footprint (apart by a positive gap). The joint hulls
+    hold the footprint with probability at least p, so the bound is never below the
+    true probability under the object's model; they are nested in p, so the search
+    (a vectorised bisection over ``log(1 - p)``) finds the best level to within rtol.
+
+    Parameters
+    ----------
+    ego : Hull, shapely.Polygon or array_like, shape (K, 2)
+        Convex ego footprint [m], sensor frame.
+    box : UncertainBox
+        The uncertain object.
+    rtol : float
+        The search stops when the bound is within a factor ``1 + rtol`` of the smallest
+        bound the joint family can verify on the search grid.
+
+    Returns
+    -------
+    float
+        In ``[1 - P_MAX, 1]``: 1 if the ego meets the median box or even the hull at
+        level ``P_MIN``; ``1 - P_MAX`` (1e-12) if it misses even the hull at ``P_MAX``.
+
+    Examples
+    --------
+    >>> b = UncertainBox([0, 0, np.log(4), np.log(2), 0, 1], var=[1, 1, 0, 0, 0, 0])
+    >>> 0 < collision_probability_bound([[5, -1], [7, -1], [7, 1], [5, 1]], b) < 1
+    True
+    """
+    poly = as_polygon(ego, "ego")
+    box = _check_box(box)
+    rtol = _check_rtol(rtol)
+    return float(_bounds(poly[None], box.mean[None], box.cov[None], rtol)[0])
+
+
+def _trajectory_sets(ego_trajectory: object, swept: bool) -> list[np.ndarray]:
+    if isinstance(ego_trajectory, np.ndarray):
+        if ego_trajectory.ndim != 3 or ego_trajectory.shape[2] != 2:
+            raise ValueError(
+                f"ego_trajectory must have shape (T, K, 2), got {ego_trajectory.shape}"
+            )
+    foot = [as_polygon(e, f"ego_trajectory[{t}]") for t, e in enumerate(ego_trajectory)]
+    if not foot:
+        raise ValueError("ego_trajectory holds no footprints")
+    if not swept:
+        return foot
+    return [swept_polygon(foot[t], foot[t + 1]) for t in range(len(foot) - 1)] + [foot[-1]]
+
+
+def risk_terms(ego_trajectory: Sequence | np.ndarray, predictions: Sequence,
+               swept: bool = True, rtol: float = 0.01) -> list[np.ndarray]:
+    """Per time step and object, the collision-probability bound of a plan.
+
+    Parameters and the ego sets checked are those of :func:`risk_bound`; all pairs are
+    bounded in one vectorised search.
+
+    Returns
+    -------
+    list over T of numpy.ndarray, shape (N_t,)
+        ``collision_probability_bound`` of step t's ego set against each object.
+    """
+    rtol = _check_rtol(rtol)
+    sets = _trajectory_sets(ego_trajectory, swept)
+    preds = list(predictions)
+    if len(preds) != len(sets):
+        raise ValueError(
+            f"predictions has {len(preds)} time steps, ego_trajectory {len(sets)}"
+        )
+    batches = [_as_batch(step, f"predictions[{t}]") for t, step in enumerate(preds)]
+    counts = [len(b) for b in batches]
+    if sum(counts) == 0:
+        return [np.zeros(0) for _ in counts]
+    egos = _pad([sets[t] for t, c in enumerate(counts) for _ in range(c)])
+    mean = np.concatenate([b.mean for b in batches if len(b)])
+    cov = np.concatenate([b.cov for b in batches if len(b)])
+    flat = _bounds(egos, mean, cov, rtol)
+    return np.split(flat, np.cumsum(counts)[:-1])
+
+
+def risk_bound(ego_trajectory: Sequence | np.ndarray, predictions: Sequence,
+               swept: bool = True, rtol: float = 0.01) -> float:
+    """Upper bound on the probability that a plan meets any object at any time step.
+
+    Parameters
+    ----------
+    ego_trajectory : array_like, shape (T, K, 2), or a sequence of T convex polygons
+        Ego footprint at each of the T time samples of the plan [m], sensor frame (for
+        a rectangular ego, its four corners; build them with
+        ``uncertain_objects.boxes.box_corners(x, y, yaw, length, width)`` from poses).
+    predictions : sequence of length T
+        The objects predicted for each time sample: ``UncertainBoxes`` or a sequence of
+        ``UncertainBox`` (the number of objects may change between steps; a step may be
+        empty).
+    swept : bool
+        If True (the default), step t checks the convex hull of the ego footprints at t
+        and t + 1 (the exact area swept by a translation; it holds both poses when the
+        ego also turns) against the objects predicted for t, so an ego that moves
+        further than its own length per step cannot pass through an object unseen; the
+        last step checks its own footprint. The objects' own motion between samples is
+        not swept: sample the predictions densely enough that an object moves little
+        against its hull per step.
+    rtol : float
+        Relative precision of each term's bisection (see
+        :func:`collision_probability_bound`).
+
+    Returns
+    -------
+    float
+        ``min(1, sum over t and objects of the per-object bound)``: by the union bound,
+        an upper bound on P(the ego meets some object at some step) under the objects'
+        models. Each term is at least 1e-12 (the highest level checked).
+
+    Examples
+    --------
+    >>> b = UncertainBox([20, 0, np.log(4), np.log(2), 0, 1], var=[0.5, 0.5, 0, 0, 0, 0])
+    >>> traj = np.array([[[x - 2, -1], [x + 2, -1], [x + 2, 1], [x - 2, 1]]
+    ...                  for x in (0.0, 5.0)])
+    >>> risk_bound(traj, [[b], [b]]) < 1e-6
+    True
+    """
+    terms = risk_terms(ego_trajectory, predictions, swept=swept, rtol=rtol)
+    return float(min(1.0, sum(float(t.sum()) for t in terms)))
