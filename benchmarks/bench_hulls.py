@@ -1,0 +1,114 @@
+"""Hull benchmark: real coverage and area per method on the test catalogue, and speed.
+
+Run: python benchmarks/bench_hulls.py [--p 0.95] [--n-fresh 20000]
+Prints plain tables; speeds are measured in this run (best of 3), so ratios compare.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from catalogue import CATALOGUE  # noqa: E402
+
+from uncertain_objects import UncertainBoxes, confidence_hulls, sample_footprints  # noqa: E402
+
+METHODS = ("paper", "joint", "sampled")
+
+
+def coverage_table(p: float, n_fresh: int) -> None:
+    print(f"\nReal coverage (fraction of {n_fresh} fresh sampled footprints inside) and area "
+          f"[m^2] at p = {p}")
+    head = f"{'object':28s}" + "".join(f" {m + ' cov':>12s} {m + ' area':>12s}" for m in METHODS)
+    print(head)
+    print("-" * len(head))
+    sums = {m: [] for m in METHODS}
+    for k, (name, box) in enumerate(CATALOGUE.items()):
+        fresh = sample_footprints(box, n_fresh, rng=10_000 + k)
+        row = f"{name:28s}"
+        for m in METHODS:
+            opts = {} if m == "joint" else {"rng": k}
+            h = confidence_hulls([box], p, method=m, **opts)[0]
+            cov = float(h.contains(fresh).mean())
+            sums[m].append(cov)
+            row += f" {cov:12.4f} {h.area:12.2f}"
+        print(row)
+    se = np.sqrt(p * (1 - p) / n_fresh)
+    print(f"{'mean coverage':28s}" + "".join(f" {np.mean(sums[m]):12.4f} {'':12s}"
+                                             for m in METHODS))
+    print(f"(one standard error of a coverage at p: {se:.4f}; paper below p - 3 SE on "
+          f"{sum(c < p - 3 * se for c in sums['paper'])} of {len(CATALOGUE)} objects)")
+
+
+def random_boxes(n: int, seed: int = 0) -> UncertainBoxes:
+    """Detector-like objects: uncorrelated groups, from_pose-style heading moments."""
+    rng = np.random.default_rng(seed)
+    yaw = rng.uniform(-np.pi, np.pi, n)
+    s = 2 * rng.uniform(0.01, 0.3, n)
+    a = -np.expm1(-s ** 2)
+    r = np.exp(-0.5 * s ** 2)
+    mu = 2 * yaw
+    mean = np.column_stack([rng.uniform(-50, 50, (n, 2)), np.log(rng.uniform(3, 5, n)),
+                            np.log(rng.uniform(1.5, 2, n)), r * np.sin(mu), r * np.cos(mu)])
+    cov = np.zeros((n, 6, 6))
+    cov[:, 0, 0], cov[:, 1, 1] = rng.uniform(0.01, 1, (2, n))
+    cov[:, 2, 2], cov[:, 3, 3] = rng.uniform(0.001, 0.01, (2, n))
+    cov[:, 4, 4] = a * (np.cos(mu) ** 2 - 0.5 * a * np.cos(2 * mu))
+    cov[:, 5, 5] = a * (np.sin(mu) ** 2 + 0.5 * a * np.cos(2 * mu))
+    cov[:, 4, 5] = cov[:, 5, 4] = -0.5 * a * (1 - a) * np.sin(2 * mu)
+    return UncertainBoxes(mean, cov=cov)
+
+
+def correlated(boxes: UncertainBoxes) -> UncertainBoxes:
+    cov = boxes.cov.copy()
+    c = 0.3 * np.sqrt(cov[:, 0, 0] * cov[:, 2, 2])
+    cov[:, 0, 2] = cov[:, 2, 0] = c
+    return UncertainBoxes(boxes.mean, cov=cov)
+
+
+def rate(fn, n: int, repeats: int = 3) -> float:
+    best = np.inf
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t)
+    return n / best
+
+
+def speed_table() -> None:
+    print("\nSpeed (hulls per second, best of 3, this machine, one process)")
+    boxes = random_boxes(1000)
+    corr = correlated(boxes)
+    few = boxes[:50]
+    fewer = boxes[:20]
+    joint = rate(lambda: confidence_hulls(boxes, 0.95), 1000)
+    joint_corr = rate(lambda: confidence_hulls(corr, 0.95), 1000)
+    paper = rate(lambda: confidence_hulls(few, 0.95, method="paper"), len(few))
+    sampled = rate(lambda: confidence_hulls(fewer, 0.95, method="sampled"), len(fewer), 2)
+    print(f"{'method':44s} {'hulls/s':>12s}")
+    print(f"{'joint, 1000 objects, uncorrelated groups':44s} {joint:12.0f}")
+    print(f"{'joint, 1000 objects, x-log l correlated':44s} {joint_corr:12.0f}")
+    print(f"{'paper, 50 objects, n_samples=10000':44s} {paper:12.1f}")
+    print(f"{'sampled, 20 objects, n_samples=4000':44s} {sampled:12.1f}")
+    print(f"joint / paper speed ratio: {joint / paper:.0f}x (uncorrelated), "
+          f"{joint_corr / paper:.0f}x (correlated)")
+    print("targets: joint >= 20000 hulls/s (goal 100000), >= 50x paper; sampled >= 20 hulls/s")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--p", type=float, default=0.95)
+    parser.add_argument("--n-fresh", type=int, default=20_000)
+    args = parser.parse_args()
+    coverage_table(args.p, args.n_fresh)
+    speed_table()
+
+
+if __name__ == "__main__":
+    main()
