@@ -279,21 +279,29 @@ def _free(gaps, x_lo, x_hi) -> bool:
 
 def _treeline(lay: _Layout, y_near: float, side: float, x0: float, x1: float,
               depth=(2.0, 20.0)):
-    """Rows of porous crowns on trunks and bushes from lateral ``y_near`` outwards."""
+    """Vegetation from lateral ``y_near`` outwards: porous tree crowns on trunks, bushes
+    and long hedges, dense enough to read as a continuous green verge."""
     rng = lay.rng
     x = x0
     while x < x1:
         y = y_near + side * rng.uniform(*depth)
-        if rng.random() < 0.7:
+        u = rng.random()
+        if u < 0.55:
             lay.add_clutter(shapes.tree(x, y, -0.1, rng.uniform(1.0, 4.0), rng.uniform(1.5, 4.5),
                                         rng.uniform(3.0, 9.0),
                                         trunk_radius=rng.uniform(0.1, 0.35),
                                         refl_crown=rng.uniform(0.05, 0.35)), block=False)
-        else:
+        elif u < 0.8:
             lay.add_clutter(shapes.bush(x, y, -0.2, rng.uniform(1.0, 3.0), rng.uniform(1.0, 3.0),
                                         rng.uniform(1.0, 3.5), refl=rng.uniform(0.05, 0.35)),
                             block=False)
-        x += rng.uniform(2.0, 7.0)
+        else:  # a hedge along the road
+            length = rng.uniform(4.0, 12.0)
+            lay.add_clutter(shapes.bush(x + length / 2, y_near + side * rng.uniform(0.3, 3.0),
+                                        -0.2, length / 2, rng.uniform(0.5, 1.5),
+                                        rng.uniform(1.0, 2.5), refl=rng.uniform(0.05, 0.35)),
+                            block=False)
+        x += rng.uniform(1.0, 4.0)
 
 
 def _furniture(lay: _Layout, y_edge: float, side: float, gaps=()):
