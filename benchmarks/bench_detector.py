@@ -2,7 +2,8 @@
 three MC schemes at T=15, as ratios measured in one run, plus peak memory.
 
 Run: python benchmarks/bench_detector.py [--threads N] [--repeats R] [--model NAME|CKPT]
-Uses bundled weights when present, else a randomly initialised network (same cost).
+Uses bundled weights when present, else a randomly initialised network (same network
+cost; post-processing then sees many more low-score boxes than a trained one).
 """
 
 from __future__ import annotations
@@ -28,14 +29,15 @@ def _scan(n: int = 60000, seed: int = 0) -> np.ndarray:
     return np.concatenate([ground, *objs]).astype(np.float32)
 
 
-def _time(fn, repeats: int) -> float:
-    fn()  # warm-up
+def _time(fn, repeats: int, warm: bool = True) -> float:
+    if warm:
+        fn()
     ts = []
     for _ in range(repeats):
         t = time.perf_counter()
         fn()
         ts.append(time.perf_counter() - t)
-    return float(np.median(ts))
+    return float(np.min(ts))
 
 
 def main() -> None:
@@ -68,16 +70,24 @@ def main() -> None:
     def run(mode, T):
         return lambda: run_inference(model, grid, geo, T, mode, det.settings)
 
+    schemes = [("deterministic (1 pass)", "deterministic", 1), ("anchorwise", "anchorwise", args.T),
+               ("batched_head", "batched_head", args.T), ("full_passes", "full_passes", args.T)]
+    best = {name: float("inf") for name, _, _ in schemes}
     with torch.no_grad():
-        base = _time(run("deterministic", 1), args.repeats)
-        rows = [("deterministic (1 pass)", 1, base)]
-        for mode in ("anchorwise", "batched_head", "full_passes"):
-            reps = max(1, args.repeats // 3) if mode == "full_passes" else args.repeats
-            rows.append((mode, args.T, _time(run(mode, args.T), reps)))
+        for _, mode, T in schemes:  # warm-up
+            run(mode, T)()
+        # interleaved rounds, minimum per scheme: robust to other load on a shared machine
+        for _ in range(args.repeats):
+            for name, mode, T in schemes:
+                best[name] = min(best[name], _time(run(mode, T), 1, warm=False))
         n_rois = model(grid, geo)[0][0].shape[0]
+        n_det = len(run_inference(model, grid, geo, 1, "deterministic", det.settings))
+    base = best["deterministic (1 pass)"]
+    rows = [(name, T, best[name]) for name, _, T in schemes]
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"detector benchmark: {source}, grid {tuple(grid.shape)}, {n_rois} RoIs, "
-          f"{args.threads} threads, median of {args.repeats}")
+          f"{n_det} detections, {args.threads} threads, best of {args.repeats} "
+          f"interleaved rounds")
     print(f"grid map build (numpy, {len(pts)} points): {1000 * t_grid:.1f} ms")
     print(f"{'scheme':<24}{'T':>4}{'ms':>10}{'x one pass':>12}")
     for name, T, t in rows:
