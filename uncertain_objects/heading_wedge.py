@@ -16,7 +16,8 @@ from scipy.special import ndtr, ndtri, owens_t
 _H_CLIP = 40.0  # |h| beyond which Phi(h) is 0 or 1 in float64
 _RHO_CLIP = 1.0 - 1e-15
 _BISECTION_STEPS = 32
-_SECANT_STEPS = 10
+_SECANT_STEPS = 9
+_MASS_ROUNDOFF = 1e-14
 
 
 def bivariate_normal_cdf(h: np.ndarray, k: np.ndarray, rho: np.ndarray) -> np.ndarray:
@@ -82,10 +83,11 @@ def wedge_half_width(m: np.ndarray, S: np.ndarray, one_minus_p: np.ndarray):
 
     The half-width of theta is the smallest point of the grid ``j pi / 2^32`` whose mass
     reaches the target (what a 32-step bisection over ``[0, pi]`` returns): it holds at
-    least the target and is non-decreasing in the level, which keeps the hulls nested.
-    It is found by a safeguarded secant (Illinois) iteration from the normal
-    approximation, snapped to the grid and verified on both neighbours; objects that
-    fail the check fall back to bisection.
+    least the target and is non-decreasing in the level (up to round-off of the mass,
+    ``1e-14``), which keeps the hulls nested. It is found by a safeguarded secant
+    iteration on the normal-quantile scale, started from the normal approximation,
+    snapped to the grid and checked on both neighbours; objects that fail the check
+    fall back to bisection.
     """
     n = len(m)
     theta_c = np.arctan2(m[:, 1], m[:, 0])
@@ -95,35 +97,46 @@ def wedge_half_width(m: np.ndarray, S: np.ndarray, one_minus_p: np.ndarray):
     def f(i, x):
         return centred_interval_mass(m[i], S[i], theta_c[i], x) - target[i]
 
+    z_target = -ndtri(0.5 * one_minus_p)
+
+    def g(x):
+        # the mass on the normal-quantile scale: close to linear in x, so secant
+        # steps converge fast even where the mass saturates
+        outside = 1.0 - centred_interval_mass(m, S, theta_c, x)
+        return -ndtri(np.clip(0.5 * outside, 1e-300, 0.5)) - z_target
+
     allidx = np.arange(n)
     point = f(allidx, np.zeros(n)) >= 0
-    # Illinois iteration on [a, b] with f(a) < 0 <= f(b)
+    # secant iteration from the normal approximation, safeguarded by a bracket
+    # [a, b] with f(a) < 0 <= f(b)
     a, b = np.zeros(n), np.full(n, np.pi)
-    fa, fb = np.full(n, -1.0), 1.0 - target
-    fa = np.where(point, -1.0, f(allidx, a))
     r = np.hypot(m[:, 0], m[:, 1])
     tang = np.stack([-np.sin(theta_c), np.cos(theta_c)], axis=-1)
     sd = np.sqrt(np.maximum(np.einsum("ni,nij,nj->n", tang, S, tang), 0.0))
     with np.errstate(divide="ignore", invalid="ignore"):
-        x = np.clip(-ndtri(0.5 * one_minus_p) * sd / r, 1e-9, np.pi * (1 - 1e-9))
-    x = np.where(np.isfinite(x), x, 0.5 * np.pi)
-    side = 0
+        x = -ndtri(0.5 * one_minus_p) * sd / r
+    x = np.clip(np.where(np.isfinite(x), x, 0.5 * np.pi), 1e-9, np.pi * (1 - 1e-9))
+    x_prev, f_prev = None, None
+    best, f_best = x, np.full(n, np.inf)
     for _ in range(_SECANT_STEPS):
-        fx = f(allidx, x)
+        fx = g(x)
+        closer = np.abs(fx) < f_best
+        best, f_best = np.where(closer, x, best), np.where(closer, np.abs(fx), f_best)
         pos = fx >= 0
-        # Illinois: halve the retained end's value when the same end is kept twice
-        fa = np.where(pos & (side == 1), 0.5 * fa, fa)
-        fb = np.where(~pos & (side == -1), 0.5 * fb, fb)
-        side = np.where(pos, 1, -1)
-        b, fb = np.where(pos, x, b), np.where(pos, fx, fb)
-        a, fa = np.where(pos, a, x), np.where(pos, fa, fx)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            x = b - fb * (b - a) / (fb - fa)
-        bad = ~np.isfinite(x) | (x <= a) | (x >= b)
-        x = np.where(bad, 0.5 * (a + b), x)
-    j = np.ceil(b / step)
+        b = np.where(pos, np.minimum(b, x), b)
+        a = np.where(pos, a, np.maximum(a, x))
+        if x_prev is None:
+            nxt = np.where(pos, x * 0.98, x * 1.02)
+        else:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                nxt = x - fx * (x - x_prev) / (fx - f_prev)
+        x_prev, f_prev = x, fx
+        bad = ~np.isfinite(nxt) | (nxt <= a) | (nxt >= b)
+        x = np.where(bad, 0.5 * (a + b), nxt)
+    j = np.ceil(best / step)
     hi, lo = j * step, (j - 1) * step
-    ok = (f(allidx, hi) >= 0) & ((j <= 0) | (f(allidx, np.maximum(lo, 0.0)) < 0))
+    # the grid point below must fall short of the target, up to round-off of the mass
+    ok = (f(allidx, hi) >= 0) & ((j <= 0) | (f(allidx, np.maximum(lo, 0.0)) < _MASS_ROUNDOFF))
     fail = np.flatnonzero(~ok & ~point)
     if fail.size:
         blo, bhi = np.zeros(fail.size), np.full(fail.size, np.pi)
