@@ -87,7 +87,7 @@ def test_position_only_isotropic_matches_minkowski_area():
     sigma, p = 0.5, 0.9
     box = UncertainBox([0, 0, np.log(4.0), np.log(2.0), 0.0, 1.0],
                        var=[sigma ** 2, sigma ** 2, 0, 0, 0, 0])
-    R = sigma * np.sqrt(-2 * np.log(1 - p ** (1 / 3)))
+    R = sigma * np.sqrt(-2 * np.log(1 - p))  # the only uncertain group gets all of p
     exact = 8.0 + 2 * R * (4 + 2) + np.pi * R ** 2
     k = 64
     hull = confidence_hull(box, p, n_directions=k)
@@ -96,6 +96,27 @@ def test_position_only_isotropic_matches_minkowski_area():
     circ = np.pi * R ** 2 * np.tan(np.pi / k) / (np.pi / k)
     assert hull.area == pytest.approx(8.0 + 2 * R * 6 + circ, rel=1e-9)
     assert hull.area >= exact
+
+
+def test_single_uncertain_group_is_tight():
+    # position-only uncertainty: the footprint lies in box (+) ellipse exactly when the
+    # centre lies in the ellipse, so the coverage is p itself (plus the polygon's slack)
+    cov = np.zeros((6, 6))
+    cov[:2, :2] = [[0.5, 0.2], [0.2, 0.3]]
+    box = UncertainBox([0, 0, np.log(4.0), np.log(2.0), 0.6, 0.8], cov=cov)
+    n = 20_000
+    for p in [0.5, 0.9]:
+        cov_p = coverage(confidence_hull(box, p), box, n, seed=3)
+        assert p - three_se(p, n) <= cov_p <= p + 0.01 + three_se(p, n)
+    # extent-only, uncorrelated: one-sided bounds at sqrt(p) each, the hull is the box
+    # (l_u, w_u) and holds a footprint exactly when l <= l_u and w <= w_u: coverage p
+    box = UncertainBox([0, 0, np.log(4.0), np.log(2.0), 0.6, 0.8],
+                       var=[0, 0, 0.01, 0.02, 0, 0])
+    for p in [0.5, 0.9]:
+        hull = confidence_hull(box, p)
+        assert len(hull.vertices) == 4
+        cov_p = coverage(hull, box, n, seed=4)
+        assert abs(cov_p - p) <= three_se(p, n)
 
 
 def test_heading_interval_isotropic_by_hand():

@@ -1,7 +1,9 @@
 """The ``joint`` confidence hull: a product region with proven coverage, vectorised.
 
-For level p the three parameter groups get ``p_pos = p_ext = p_rot = p^(1/3)`` (a fixed
-rule, non-decreasing in p, so the hulls nest and bisection over p is valid):
+For level p the parameter groups with non-zero variance (position, extent, heading;
+``g`` of them) each get ``p^(1/g)``; a zero-variance group is a single point and needs
+no share. The rule is fixed per object and non-decreasing in p, so the hulls nest and
+bisection over p is valid:
 
 - position: the Mahalanobis ellipse of (x, y) at ``chi2_2 = -2 ln(1 - p_pos)``;
 - extent: in general the box ``|log l - mu_l| <= z sigma_l``, ``|log w - mu_w| <= z
@@ -42,10 +44,17 @@ ORIGIN_EPS = 1e-12
 DEFAULT_DIRECTIONS = 64
 
 
-def split_level(p: np.ndarray):
-    """``log(1 - p^(1/3))`` and ``1 - p^(1/6)`` for levels p (N,), without cancellation."""
-    lp = np.log(p)
-    return np.log(-np.expm1(lp / 3.0)), -np.expm1(lp / 6.0)
+def active_groups(cov: np.ndarray) -> np.ndarray:
+    """How many of the groups position, extent, heading have non-zero variance (N,)."""
+    d = np.diagonal(cov, axis1=1, axis2=2)
+    return (d[:, :2] > 0).any(1).astype(int) + (d[:, 2:4] > 0).any(1) + (d[:, 4:] > 0).any(1)
+
+
+def split_level(p: np.ndarray, groups: np.ndarray):
+    """``log(1 - p^(1/g))`` and ``1 - p^(1/(2g))`` for levels p (N,) split over g groups
+    (N,) (g = 0 is taken as 1), without cancellation."""
+    lp = np.log(p) / np.maximum(groups, 1)
+    return np.log(-np.expm1(lp)), -np.expm1(lp / 2.0)
 
 
 def independent_groups(cov: np.ndarray):
@@ -81,7 +90,7 @@ def ellipse_heading_interval(m: np.ndarray, S: np.ndarray, r2: np.ndarray):
 def joint_sets(mean: np.ndarray, cov: np.ndarray, p: np.ndarray):
     """The joint hull's sets at levels p (N,): a dict of (N,) arrays and the x-y
     covariance: chi2 (position), l_u, w_u [m], phi_c, delta [rad]."""
-    log1m, q6 = split_level(p)
+    log1m, q6 = split_level(p, active_groups(cov))
     chi2 = -2.0 * log1m
     ext_ind, rot_ind = independent_groups(cov)
     z = np.where(ext_ind, -ndtri(q6), -ndtri(0.5 * q6))
@@ -95,7 +104,7 @@ def joint_sets(mean: np.ndarray, cov: np.ndarray, p: np.ndarray):
     phi_c, delta = ellipse_heading_interval(m, S, chi2)
     if rot_ind.any():
         i = np.flatnonzero(rot_ind)
-        # p_rot = p^(1/3): 1 - p_rot = exp(log1m)
+        # 1 - p_rot = exp(log1m)
         phi_w, delta_w = wedge_half_width(m[i], S[i], np.exp(log1m[i]))
         phi_c[i], delta[i] = phi_w, delta_w
     return dict(chi2=chi2, l_u=l_u, w_u=w_u, phi_c=phi_c, delta=delta)
