@@ -106,6 +106,22 @@ def test_transform_matches_transformed_samples():
     np.testing.assert_allclose(t.cov, np.cov(out.T), atol=5e-3)
 
 
+def test_transform_variance_parts_and_json_class_probs():
+    b = UncertainBox(_mean(yaw=0.0), var=[0.4, 0.1, 0.01, 0.02, 0.03, 0.0],
+                     var_epistemic=[0.3, 0.1, 0.01, 0.02, 0.03, 0.0],
+                     var_aleatoric=[0.1, 0.0, 0, 0, 0, 0], class_probs=[0.7, 0.2, 0.1])
+    t = b.transform((0.0, 0.0, np.pi / 4))
+    # at 45 degrees x and y variances mix half and half; the heading pair turns by 90
+    np.testing.assert_allclose(t.var_epistemic, [0.2, 0.2, 0.01, 0.02, 0.0, 0.03],
+                               atol=1e-12)
+    np.testing.assert_allclose(t.var_aleatoric[:2], [0.05, 0.05], atol=1e-12)
+    np.testing.assert_allclose(t.var, t.var_epistemic + t.var_aleatoric, atol=1e-12)
+    bs = UncertainBoxes.from_list([b, b])
+    back = UncertainBoxes.from_json(bs.to_json())
+    np.testing.assert_array_equal(back.class_probs, bs.class_probs)
+    np.testing.assert_array_equal(back.var_aleatoric, bs.var_aleatoric)
+
+
 def test_batch_indexing_iteration_and_from_list():
     rng = np.random.default_rng(1)
     mean = np.column_stack([rng.normal(size=(5, 2)), np.log([4, 4, 2, 4, 4]),

@@ -334,7 +334,8 @@ class UncertainBox:
             [m, m, rad]: a point p maps to ``R(theta) p + t`` and the heading to
             ``phi + theta``. The covariance maps as ``J C J^T`` with J block-diagonal:
             R(theta) on (x, y), identity on the log-extents, the rotation of
-            (sin 2phi, cos 2phi) by 2 theta on the heading pair.
+            (sin 2phi, cos 2phi) by 2 theta on the heading pair. The diagonal variance
+            parts (epistemic, aleatoric) become the diagonal of ``J diag(v) J^T``.
         """
         return UncertainBoxes.from_list([self]).transform(pose)[0]
 
@@ -472,9 +473,12 @@ class UncertainBoxes:
         J = _transform_matrix(theta)
         mean = self.mean @ J.T + np.array([tx, ty, 0, 0, 0, 0])
         cov = J @ self.cov @ J.T
+        # variance parts are diagonal: the diagonal of J diag(v) J^T
+        parts = [None if v is None else v @ (J * J).T
+                 for v in (self.var_epistemic, self.var_aleatoric)]
         return UncertainBoxes(mean, cov=cov, labels=self.labels, scores=self.scores,
-                              class_probs=self.class_probs, var_epistemic=self.var_epistemic,
-                              var_aleatoric=self.var_aleatoric)
+                              class_probs=self.class_probs, var_epistemic=parts[0],
+                              var_aleatoric=parts[1])
 
     def to_json(self) -> str:
         """A JSON string with a format name and version; ``from_json`` restores it exactly."""
