@@ -95,12 +95,12 @@ class NoiseConfig:
     """
 
     range_m: float = 80.0
-    pos_std0: float = 0.15
-    pos_std_slope: float = 0.01
+    pos_std0: float = 0.1
+    pos_std_slope: float = 0.005
     yaw_std0: float = 0.02
-    yaw_std_slope: float = 0.001
+    yaw_std_slope: float = 0.0005
     extent_std0: float = 0.03
-    extent_std_slope: float = 0.001
+    extent_std_slope: float = 0.0005
     miss_prob0: float = 0.02
     miss_prob_slope: float = 0.002
     false_positives: float = 0.1
@@ -127,7 +127,7 @@ class TrackerConfig:
     max_misses : a track dies after this many frames without a detection.
     """
 
-    process_noise: float = 2.0
+    process_noise: float = 0.5
     gate_chi2: float = 13.8
     birth_speed_std: float = 6.0
     max_misses: int = 3
@@ -158,11 +158,15 @@ class PlannerConfig:
     gap_margin : longitudinal margin kept behind a hull in the QP [m].
     risk_weight : weight of ``risk_bound`` against progress in the score [m].
     risk_top_k : number of best safe candidates scored with ``risk_bound``.
+    n_directions : support directions of joint and sampled hulls.
+    mc_samples : Monte Carlo samples per hull of the sampled and paper methods (the
+        library defaults, 4000 and 10000, cost too much per planning step; fewer
+        samples make sampled hulls larger, never less covering, at the same delta).
     """
 
     hull: str = "joint"
     p: float = 0.95
-    horizon_s: float = 4.0
+    horizon_s: float = 3.2
     check_dt: float = 0.4
     speed_deltas: tuple[float, ...] = (-5.0, 0.0, 5.0)
     max_speed: float = 30.0
@@ -173,6 +177,8 @@ class PlannerConfig:
     gap_margin: float = 2.0
     risk_weight: float = 20.0
     risk_top_k: int = 0
+    n_directions: int = 32
+    mc_samples: int = 1000
 
     def __post_init__(self) -> None:
         _choice("hull", self.hull, HULL_METHODS)

@@ -104,7 +104,7 @@ def run_episode(cfg: SimConfig, seed: int, record: bool = False,
     while True:
         t = clock()
         confirmed = int(np.sum((tracker.tracks.hits >= 2) & (tracker.tracks.misses == 0)))
-        dets, degraded = guarded_detect(perception, scene, rng, counts, confirmed > 0)
+        dets, degraded = guarded_detect(perception, scene, rng, counts)
         timings["perceive"] += clock() - t
         t = clock()
         ego_v = scene.ego[3] * np.array([np.cos(scene.ego[2]), np.sin(scene.ego[2])])

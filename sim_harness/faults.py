@@ -44,6 +44,9 @@ class FaultCounts:
 class FaultInjector:
     """A perception mode that misbehaves on purpose.
 
+    An empty-frame fault is a dropped frame (``None``); a NaN fault puts NaN into one
+    detection (or delivers one all-NaN detection when there is none).
+
     Parameters
     ----------
     inner : the perception being wrapped. cfg : per-frame fault probabilities.
@@ -55,14 +58,14 @@ class FaultInjector:
         self.inner, self.cfg, self.rng = inner, cfg, rng
         self.reset_tracker = False
 
-    def detect(self, scene: Scene, rng: np.random.Generator) -> Detections:
+    def detect(self, scene: Scene, rng: np.random.Generator) -> Detections | None:
         u = self.rng.random(4)
         self.reset_tracker = bool(u[3] < self.cfg.tracker_reset)
         dets = self.inner.detect(scene, rng)
         if u[2] < self.cfg.exception:
             raise InjectedFault("injected perception failure")
         if u[0] < self.cfg.empty:
-            return Detections.empty()
+            return None  # a dropped frame
         if u[1] < self.cfg.nan:
             mean, cov = dets.mean.copy(), dets.cov.copy()
             if len(dets):
@@ -74,13 +77,11 @@ class FaultInjector:
 
 
 def guarded_detect(perception: Perception, scene: Scene, rng: np.random.Generator,
-                   counts: FaultCounts, expect_objects: bool) -> tuple[Detections, bool]:
+                   counts: FaultCounts) -> tuple[Detections, bool]:
     """One perception frame that cannot raise.
 
-    Parameters
-    ----------
-    expect_objects : whether the tracker holds confirmed tracks that were seen in the
-        last frame; an empty frame then counts as a fault.
+    A perception mode returns ``None`` for a dropped frame (no message: distinct from a
+    frame that saw no objects, which is an empty :class:`Detections`).
 
     Returns
     -------
@@ -93,13 +94,13 @@ def guarded_detect(perception: Perception, scene: Scene, rng: np.random.Generato
     except Exception as exc:  # noqa: BLE001 - any perception failure is handled here
         counts.add("exception", f"{t} perception raised {type(exc).__name__}: {exc}")
         return Detections.empty(), True
+    if dets is None:
+        counts.add("empty", f"{t} perception frame dropped (no detections delivered)")
+        return Detections.empty(), True
     degraded = False
     finite = np.isfinite(dets.mean).all(axis=1) & np.isfinite(dets.cov).all(axis=(1, 2))
     if not finite.all():
         counts.add("nan", f"{t} dropped {int((~finite).sum())} non-finite detection(s)")
         dets = dets.select(finite)
-        degraded = True
-    elif len(dets) == 0 and expect_objects:
-        counts.add("empty", f"{t} empty perception frame while tracks were confirmed")
         degraded = True
     return dets, degraded

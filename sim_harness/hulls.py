@@ -36,7 +36,8 @@ def mean_box_corners(mean: np.ndarray) -> np.ndarray:
 
 
 def hull_vertices(mean: np.ndarray, cov: np.ndarray, method: str, p: float,
-                  rng: np.random.Generator | None = None) -> list[np.ndarray]:
+                  rng: np.random.Generator | None = None,
+                  n_directions: int = 32, n_samples: int | None = None) -> list[np.ndarray]:
     """Confidence hulls of N uncertain boxes as vertex arrays.
 
     Parameters
@@ -44,9 +45,14 @@ def hull_vertices(mean: np.ndarray, cov: np.ndarray, method: str, p: float,
     mean : (N, 6), cov : (N, 6, 6), road frame.
     method : ``median`` (the mean box), ``paper``, ``joint`` or ``sampled``.
     p : confidence level. rng : for the sampled and paper methods.
+    n_directions : support directions of joint and sampled hulls (circumscribed, so
+        fewer directions only add area, never lose coverage).
+    n_samples : Monte Carlo samples of the sampled and paper methods (None: the
+        library's defaults).
     """
     check_hull_method(method)
     mean = np.asarray(mean, dtype=np.float64).reshape(-1, 6)
+    cov = np.asarray(cov, dtype=np.float64).reshape(-1, 6, 6)
     if mean.shape[0] == 0:
         return []
     if method == "median":
@@ -54,11 +60,14 @@ def hull_vertices(mean: np.ndarray, cov: np.ndarray, method: str, p: float,
     from uncertain_objects import UncertainBoxes, confidence_hulls
 
     boxes = UncertainBoxes(mean, cov=np.asarray(cov, dtype=np.float64).reshape(-1, 6, 6))
-    kwargs = {"rng": rng} if method in ("sampled", "paper") and rng is not None else {}
-    try:
-        hulls = confidence_hulls(boxes, p, method=method, **kwargs)
-    except TypeError:  # a method without an rng argument
-        hulls = confidence_hulls(boxes, p, method=method)
+    opts: dict = {}
+    if method in ("joint", "sampled"):
+        opts["n_directions"] = n_directions
+    if method in ("sampled", "paper") and rng is not None:
+        opts["rng"] = rng
+    if method in ("sampled", "paper") and n_samples is not None:
+        opts["n_samples"] = int(n_samples)
+    hulls = confidence_hulls(boxes, p, method=method, **opts)
     return [np.asarray(h.vertices, dtype=np.float64) for h in hulls]
 
 
@@ -146,7 +155,7 @@ def collision_matrix(obstacles: Sequence[np.ndarray], egos: Sequence[np.ndarray]
 
 def trajectories_blocked(obstacles: Sequence[Sequence[np.ndarray]],
                          egos: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
-    """(C,) whether each ego trajectory meets an obstacle of the same time step.
+    """(C, J) whether each ego trajectory meets an obstacle at each time step.
 
     Parameters
     ----------
@@ -155,12 +164,10 @@ def trajectories_blocked(obstacles: Sequence[Sequence[np.ndarray]],
 
     One time-indexed :class:`uncertain_objects.CollisionChecker` serves all steps.
     """
-    if len(egos) == 0:
-        return np.zeros(0, dtype=bool)
-    if sum(len(o) for o in obstacles) == 0:
-        return np.zeros(len(egos), dtype=bool)
+    if len(egos) == 0 or sum(len(o) for o in obstacles) == 0:
+        return np.zeros((len(egos), len(obstacles)), dtype=bool)
     from uncertain_objects import CollisionChecker
 
     checker = CollisionChecker([[VertexPolygon(p) for p in o] for o in obstacles])
     trajs = [[VertexPolygon(p) for p in e] for e in egos]
-    return np.asarray(checker.query_trajectories(trajs).collides, dtype=bool)
+    return np.asarray(checker.query_trajectories(trajs).by_step, dtype=bool)

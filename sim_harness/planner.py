@@ -19,11 +19,18 @@ import numpy as np
 
 from sim_harness.config import EnvConfig, PlannerConfig
 from sim_harness.controller import Rollout, rollout, speed_profile
-from sim_harness.hulls import convex_hulls, hull_vertices, overlaps_box, trajectories_blocked
+from sim_harness.hulls import (
+    convex_hulls,
+    hull_vertices,
+    mean_box_corners,
+    overlaps_box,
+    trajectories_blocked,
+)
 from sim_harness.speed_qp import NO_GAP, SpeedQP
 from uncertain_objects.boxes import box_corners
 
 LANE_CHANGE_COST = 3.0  # [m] of progress a lane change must buy
+FALLBACK_MIN_S = 1.2  # [s] conflict-free time a fallback candidate must keep
 REACH_MARGIN = 15.0  # [m] around the candidates' centres within which objects are checked
 
 
@@ -132,6 +139,11 @@ class Planner:
     def blocked(self, ego: list[list[np.ndarray]], obstacles: list[list[np.ndarray]]
                 ) -> np.ndarray:
         """(C,) whether any swept ego polygon of a candidate meets a swept obstacle."""
+        return self.conflicts(ego, obstacles).any(axis=1)
+
+    def conflicts(self, ego: list[list[np.ndarray]], obstacles: list[list[np.ndarray]]
+                  ) -> np.ndarray:
+        """(C, J) whether a candidate's swept polygon meets a swept obstacle per interval."""
         return trajectories_blocked(obstacles, ego)
 
     # -- planning ---------------------------------------------------------------------
@@ -156,7 +168,8 @@ class Planner:
         """Hull vertices per check time and track from predictions (J+1, T, 6[, 6])."""
         jt = pred_mean.shape[:2]
         flat = hull_vertices(pred_mean.reshape(-1, 6), pred_cov.reshape(-1, 6, 6),
-                             self.cfg.hull, self.cfg.p, self.rng)
+                             self.cfg.hull, self.cfg.p, self.rng, self.cfg.n_directions,
+                             self.cfg.mc_samples)
         return [flat[j * jt[1]:(j + 1) * jt[1]] for j in range(jt[0])]
 
     def plan(self, ego: np.ndarray, ego_length: float, ego_width: float, lanes_y: np.ndarray,
@@ -174,13 +187,18 @@ class Planner:
             the blocked-share metric only; they never steer the plan).
         """
         self._ego_size = (ego_length, ego_width)
-        verts = self.hulls(pred_mean, pred_cov)
         lane_idx, y_ref, v_ref = self.candidates(ego, lanes_y)
         ro = rollout(ego, y_ref, v_ref, self.dt, self.env.substeps, length=ego_length)
         ego_polys = self.ego_swept(ro, ego_length, ego_width)
-        near = self._near(verts, ro)
-        obstacles = self.object_swept([[v[t] for t in near] for v in verts])
-        blocked = self.blocked(ego_polys, obstacles)
+        # Objects within reach, judged on their mean boxes (hulls are built for them only,
+        # except now and at the horizon's end, which the metrics score for every track).
+        near = self._near([list(mean_box_corners(m)) for m in pred_mean], ro)
+        ends = self.hulls(pred_mean[[0, -1]], pred_cov[[0, -1]])
+        mid = self.hulls(pred_mean[1:-1, near], pred_cov[1:-1, near])
+        verts = [[ends[0][t] for t in near]] + mid + [[ends[1][t] for t in near]]
+        obstacles = self.object_swept(verts)
+        conflicts = self.conflicts(ego_polys, obstacles)
+        blocked = conflicts.any(axis=1)
         blocked_true = None
         if true_corners is not None:
             blocked_true = blocked.copy()  # only hull-blocked candidates can differ
@@ -189,10 +207,18 @@ class Planner:
                 truth = self.object_swept([[c[t] for t in tnear] for c in true_corners])
                 sub = np.flatnonzero(blocked)
                 blocked_true[sub] = self.blocked([ego_polys[i] for i in sub], truth)
-        hulls_now, hulls_end = verts[0], verts[-1]
+        hulls_now, hulls_end = ends[0], ends[1]
         cur = int(np.argmin(np.abs(lanes_y - ego[1])))
         safe = np.flatnonzero(~blocked)
         if safe.size == 0:
+            # No candidate is safe over the whole horizon: drive the one whose first
+            # conflict is latest if that leaves time to replan, else brake hard.
+            first = np.argmax(conflicts, axis=1)
+            best = int(np.argmax(first))
+            if first[best] * self.cfg.check_dt >= FALLBACK_MIN_S:
+                return Plan(ro.controls[best], ro.states[best], int(lane_idx[best]),
+                            "emergency", blocked, blocked_true, hulls_now, hulls_end,
+                            float("nan"), ro.states)
             return self._brake(ego, ego_length, lanes_y, self.cfg.brake_max, "emergency",
                                blocked, blocked_true, hulls_now, hulls_end, ro.states)
         progress = ro.states[safe, -1, 0] - ego[0]

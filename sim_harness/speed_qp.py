@@ -10,7 +10,9 @@ Decision variable: the accelerations ``a`` (K,) over K policy steps of length dt
 ``v0``, ``v_ref`` and ``s_max`` are ``cp.Parameter``s, so the problem is canonicalised
 once and every later solve only updates numbers (DPP). The slack keeps the problem
 feasible when a hull already sits inside the braking distance; the caller re-checks the
-smoothed trajectory against the hulls anyway.
+smoothed trajectory against the hulls anyway. Solves start cold (no warm start), so a
+solution depends only on the parameters, not on the solves before it: episodes stay
+reproducible whatever ran earlier in the same process.
 """
 
 from __future__ import annotations
@@ -83,7 +85,7 @@ class SpeedQP:
         self.v_ref.value = np.asarray(v_ref, dtype=np.float64)
         self.s_max.value = np.minimum(np.asarray(s_max, dtype=np.float64), NO_GAP)
         try:
-            self.problem.solve(solver=self.solver, warm_start=True)
+            self.problem.solve(solver=self.solver, warm_start=False)
         except Exception:  # noqa: BLE001 - a solver failure falls back to the raw profile
             return None
         self.solves += 1

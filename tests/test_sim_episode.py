@@ -1,0 +1,111 @@
+"""Closed-loop episodes: output contract, determinism, faults, backends, the command."""
+
+import json
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from sim_harness.config import EnvConfig, FaultConfig, default_config
+from sim_harness.episode import run_episode
+from sim_harness.sweep import build_settings, rows_to_csv, run_sweep, write_outputs
+
+CONTRACT = ("perception", "hull", "p", "miscalibration", "seed", "collided", "distance_m",
+            "mean_speed", "min_ttc_s", "coverage", "hull_area_ratio", "blocked_share")
+
+
+def _base(duration=4.0, vehicles=6):
+    cfg = default_config()
+    return replace(cfg, env=EnvConfig(vehicles=vehicles, duration=duration))
+
+
+def test_episode_row_and_oracle_coverage():
+    cfg = _base()
+    row = run_episode(replace(cfg, planner=replace(cfg.planner, hull="joint")), 3).row
+    for c in CONTRACT:
+        assert c in row
+    assert row["hull"] == "joint" and row["seed"] == 3 and row["steps"] == 21
+    assert row["distance_m"] > 0 and 0 <= row["coverage"] <= 1
+    assert row["hull_area_ratio"] >= 1.0  # a joint hull holds the mean box
+
+
+def test_same_seed_byte_identical_csv(tmp_path):
+    base = _base(duration=3.0, vehicles=5)
+    settings = build_settings(base, ["median", "joint"], [0.9], [1.0])
+    assert [s.hull_label for s in settings] == ["median", "joint", "oracle", "idm"]
+    texts = []
+    for k in range(2):
+        rows, timings = run_sweep(settings, [0, 1], backend="process", workers=1,
+                                  progress=False)
+        out = tmp_path / f"run{k}"
+        write_outputs(out, rows, timings, report=(k == 0))
+        texts.append((out / "episodes.csv").read_bytes())
+    assert texts[0] == texts[1]
+    header = texts[0].decode().splitlines()[0].split(",")
+    assert all(c in header for c in CONTRACT)
+    summary = json.loads((tmp_path / "run0" / "summary.json").read_text())
+    labels = [s["hull"] for s in summary["settings"]]
+    assert labels == ["median", "joint", "oracle", "idm"]
+    oracle = summary["settings"][2]
+    assert oracle["progress_vs_oracle"] == pytest.approx(1.0)
+    for name in ("report.md", "pareto.png"):
+        assert (tmp_path / "run0" / name).exists()
+    assert "timings" not in texts[0].decode() and (tmp_path / "run0" / "timings.csv").exists()
+
+
+def test_faults_are_survived_and_counted():
+    cfg = replace(_base(duration=6.0), faults=FaultConfig(empty=0.1, nan=0.1, exception=0.1,
+                                                           tracker_reset=0.1))
+    totals = dict.fromkeys(("empty", "nan", "exception", "tracker_reset"), 0)
+    for seed in range(3):
+        row = run_episode(cfg, seed).row  # must not raise
+        assert row["steps"] == 31
+        for k in totals:
+            totals[k] += row[f"faults_{k}"]
+    assert all(v > 0 for v in totals.values()), totals
+
+
+def test_faults_log_one_line_each(caplog):
+    cfg = replace(_base(duration=3.0), faults=FaultConfig(exception=0.5))
+    with caplog.at_level("WARNING", logger="sim_harness.faults"):
+        row = run_episode(cfg, 0).row
+    lines = [r for r in caplog.records if r.name == "sim_harness.faults"]
+    assert len(lines) == row["faults_exception"] > 0
+    assert all("\n" not in r.getMessage() and r.exc_info is None for r in lines)
+
+
+def test_ray_backend_matches_process():
+    pytest.importorskip("ray")
+    base = _base(duration=2.0, vehicles=4)
+    settings = build_settings(base, ["median"], [0.9], [1.0], peers=False)
+    a, _ = run_sweep(settings, [0, 1], backend="ray", workers=1, progress=False)
+    b, _ = run_sweep(settings, [0, 1], backend="process", workers=1, progress=False)
+    assert rows_to_csv(a) == rows_to_csv(b)
+
+
+def test_sim_command(tmp_path):
+    from uncertain_objects.cli import main
+
+    out = tmp_path / "o"
+    code = main(["sim", "--episodes", "1", "--hull", "median", "--duration", "2",
+                 "--vehicles", "4", "--out", str(out), "--no-progress", "--no-peers"])
+    assert code == 0 and (out / "episodes.csv").exists()
+    assert main(["sim", "--hull", "median,joint", "--out", str(out)]) == 2  # one setting
+    assert main(["sim", "--perception", "detector", "--out", str(out)]) == 2
+    assert main(["sim", "--hull", "calibrated", "--out", str(out)]) == 2
+
+
+def test_nan_handling_in_summary():
+    rows = [{"perception": "noise", "hull": "median", "p": math.nan, "miscalibration": 1.0,
+             "seed": 0, "collided": 1, "distance_m": 10.0, "mean_speed": 1.0,
+             "min_ttc_s": math.inf, "coverage": math.nan, "coverage_horizon": math.nan,
+             "hull_area_ratio": 1.0, "blocked_share": 0.0, "emergency_share": 0.0,
+             "hard_brake_s": 0.0, "min_gap_m": 1.0}]
+    from sim_harness.report import clopper_pearson, summarize
+
+    s = summarize(rows)["settings"][0]
+    assert s["collision_rate"] == 1.0 and s["mean_coverage"] is None
+    lo, hi = clopper_pearson(1, 1)
+    assert hi == 1.0 and lo == pytest.approx(0.025)  # (alpha / 2) ** (1 / n)
+    assert np.isfinite(lo)

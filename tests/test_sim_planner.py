@@ -1,0 +1,141 @@
+"""Speed QP, swept polygons and the planner's choices on hand-built scenes."""
+
+import numpy as np
+import pytest
+import shapely
+
+from sim_harness.config import EnvConfig, PlannerConfig
+from sim_harness.hulls import (
+    HullUnavailable,
+    contains_points,
+    convex_hulls,
+    hull_vertices,
+    polygon_area,
+)
+from sim_harness.perception import pose_params
+from sim_harness.planner import Planner
+from sim_harness.speed_qp import NO_GAP, SpeedQP
+
+LANES = np.array([0.0, -4.0, -8.0])
+
+
+def test_qp_is_dpp_and_tracks_the_reference():
+    qp = SpeedQP(10, 0.2, 2.0, 5.0)
+    assert qp.problem.is_dpp()
+    v = qp.solve(20.0, np.full(10, 20.0), np.full(10, NO_GAP))
+    np.testing.assert_allclose(v, 20.0, atol=1e-3)
+    v = qp.solve(20.0, np.full(10, 30.0), np.full(10, NO_GAP))
+    assert np.all(np.diff(v) <= 2.0 * 0.2 + 1e-4) and v[-1] > 21.0
+
+
+def test_qp_respects_the_gap():
+    n, dt = 20, 0.2
+    qp = SpeedQP(n, dt, 2.0, 5.0)
+    s_max = np.full(n, 30.0)  # a stopped obstacle 30 m ahead (margins included)
+    v = qp.solve(20.0, np.full(n, 20.0), s_max)
+    a = np.diff(np.r_[20.0, v]) / dt
+    s = 20.0 * qp.t + qp.M @ a
+    # v0^2 / (2 * 5) = 40 m > 30 m would be needed at full braking from the start,
+    # so the slack may be used; but the distance never exceeds the braking distance
+    assert s.max() <= 40.0 + 1e-3 and a.min() >= -5.0 - 1e-4
+    v = qp.solve(10.0, np.full(n, 20.0), s_max)  # feasible: 10 m/s needs 10 m to stop
+    a = np.diff(np.r_[10.0, v]) / dt
+    s = 10.0 * qp.t + qp.M @ a
+    assert np.all(s <= 30.0 + 1e-3) and v.min() >= -1e-6
+
+
+def test_convex_hulls_ccw_and_area():
+    sq = np.array([[0, 0], [2, 0], [2, 1], [0, 1], [1, 0.5]], float)
+    (h,) = convex_hulls([sq])
+    assert len(h) == 4 and polygon_area([h])[0] == pytest.approx(2.0)
+    x, y = h[:, 0], h[:, 1]
+    assert np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)) > 0  # CCW
+    assert contains_points(h, np.array([[1.0, 0.5], [2.0, 1.0]]))
+    assert not contains_points(h, np.array([[2.1, 0.5]]))
+    (pt,) = convex_hulls([np.zeros((3, 2))])  # degenerate: padded
+    assert polygon_area([pt])[0] > 0
+
+
+def test_median_hull_is_the_box_and_calibrated_is_refused():
+    m, c = pose_params(np.array([10.0]), np.array([1.0]), np.array([0.0]), np.array([4.0]),
+                       np.array([2.0]))
+    (v,) = hull_vertices(m, c, "median", 0.95)
+    assert shapely.Polygon(v).equals(shapely.box(8.0, 0.0, 12.0, 2.0))
+    with pytest.raises(HullUnavailable, match="calibrat"):
+        hull_vertices(m, c, "calibrated", 0.95)
+
+
+def _predictions(planner, xy, v, std=0.0):
+    """Predicted boxes at the check times of objects at xy moving at velocity v."""
+    t = planner.check_times
+    n = len(xy)
+    means, covs = [], []
+    for tj in t:
+        p = xy + tj * v
+        m, c = pose_params(p[:, 0], p[:, 1], np.zeros(n), np.full(n, 5.0), np.full(n, 2.0),
+                           std, 0.01 if std else 0.0, 0.02 if std else 0.0)
+        means.append(m)
+        covs.append(c)
+    return np.stack(means), np.stack(covs)
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return Planner(PlannerConfig(hull="joint", p=0.95), EnvConfig())
+
+
+def test_empty_road_keeps_lane_and_speeds_up(planner):
+    ego = np.array([0.0, -4.0, 0.0, 20.0])
+    pm, pc = np.zeros((planner.J + 1, 0, 6)), np.zeros((planner.J + 1, 0, 6, 6))
+    plan = planner.plan(ego, 5.0, 2.0, LANES, pm, pc)
+    assert plan.kind in ("smoothed", "candidate") and plan.lane == 1
+    assert plan.states[-1, 3] > 20.0 and abs(plan.states[-1, 1] + 4.0) < 0.1
+
+
+def _ego_polys(states):
+    from uncertain_objects.boxes import box_corners
+    return box_corners(states[:, 0], states[:, 1], states[:, 2], 5.0, 2.0)
+
+
+def test_slow_car_ahead_is_avoided(planner):
+    ego = np.array([0.0, -4.0, 0.0, 25.0])
+    xy = np.array([[50.0, -4.0]])  # 45 m bumper gap, closing at 15 m/s
+    vel = np.array([[10.0, 0.0]])
+    pm, pc = _predictions(planner, xy, vel, std=0.3)
+    plan = planner.plan(ego, 5.0, 2.0, LANES, pm, pc)
+    assert plan.kind != "emergency"
+    assert plan.blocked.any()  # keeping lane and speed is blocked
+    # the driven trajectory never meets the true car (independent check with shapely)
+    times = np.arange(plan.states.shape[0]) * planner.dt
+    for k, c in enumerate(_ego_polys(plan.states)):
+        car = shapely.box(50 + 10 * times[k] - 2.5, -5.0, 50 + 10 * times[k] + 2.5, -3.0)
+        assert not shapely.Polygon(c).intersects(car)
+
+
+def test_all_lanes_blocked_means_emergency_braking(planner):
+    ego = np.array([0.0, -4.0, 0.0, 25.0])
+    xy = np.array([[12.0, 0.0], [12.0, -4.0], [12.0, -8.0]])  # a stopped wall of cars
+    pm, pc = _predictions(planner, xy, np.zeros((3, 2)), std=0.2)
+    plan = planner.plan(ego, 5.0, 2.0, LANES, pm, pc)
+    assert plan.kind == "emergency" and plan.blocked.all()
+    assert plan.controls[0, 0] == pytest.approx(-5.0)
+
+
+def test_blocked_share_compares_with_the_truth(planner):
+    ego = np.array([0.0, -4.0, 0.0, 25.0])
+    xy = np.array([[20.0, 0.0]])  # a car in the left lane, reported very uncertain
+    pm, pc = _predictions(planner, xy, np.array([[25.0, 0.0]]), std=3.0)
+    from uncertain_objects.boxes import box_corners
+    t = planner.check_times
+    truth = box_corners((20.0 + 25.0 * t)[:, None], np.zeros((t.size, 1)), 0.0, 5.0, 2.0)
+    plan = planner.plan(ego, 5.0, 2.0, LANES, pm, pc, true_corners=truth)
+    assert plan.blocked_true is not None
+    assert plan.blocked.sum() > plan.blocked_true.sum() and plan.hull_blocked_only
+    assert not np.any(plan.blocked_true & ~plan.blocked)  # hulls hold the truth here
+
+
+def test_planner_config_errors():
+    with pytest.raises(ValueError, match="hull"):
+        PlannerConfig(hull="jiont")
+    with pytest.raises(ValueError, match="check_dt"):
+        Planner(PlannerConfig(check_dt=0.3), EnvConfig())

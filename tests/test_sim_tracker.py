@@ -1,0 +1,158 @@
+"""Kalman tracker: hand-computed steps, pure/stateful agreement, gating, NEES, prediction."""
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from sim_harness.config import TrackerConfig
+from sim_harness.forecast import predict_states, predict_tracks
+from sim_harness.tracker import (
+    Tracker,
+    Tracks,
+    associate,
+    cv_matrices,
+    kf_predict,
+    kf_update,
+    mahalanobis2,
+    tracker_step,
+)
+
+
+def _det(xy, var=0.04):
+    xy = np.atleast_2d(np.asarray(xy, dtype=float))
+    n = len(xy)
+    mean = np.column_stack([xy, np.full(n, np.log(5.0)), np.full(n, np.log(2.0)),
+                            np.zeros(n), np.ones(n)])
+    cov = np.zeros((n, 6, 6))
+    cov[:, 0, 0] = cov[:, 1, 1] = var
+    return mean, cov
+
+
+def test_predict_by_hand():
+    x = np.array([[0.0, 1.0, 10.0, -1.0]])
+    P = np.diag([1.0, 1.0, 4.0, 4.0])[None]
+    xn, Pn = kf_predict(x, P, 0.5, process_noise=2.0)
+    np.testing.assert_allclose(xn, [[5.0, 0.5, 10.0, -1.0]])
+    # var x = 1 + 0.25 * 4 + q dt^3 / 3 = 2 + 2 * 0.125 / 3
+    assert Pn[0, 0, 0] == pytest.approx(2.0 + 0.25 / 3)
+    assert Pn[0, 0, 2] == pytest.approx(0.5 * 4 + 2.0 * 0.25 / 2)
+    assert Pn[0, 2, 2] == pytest.approx(4.0 + 2.0 * 0.5)
+    F, Q = cv_matrices(0.0, 3.0)
+    np.testing.assert_array_equal(F, np.eye(4))
+    np.testing.assert_array_equal(Q, np.zeros((4, 4)))
+    with pytest.raises(ValueError, match="dt"):
+        cv_matrices(-1.0, 1.0)
+
+
+def test_update_by_hand():
+    # scalar per axis: P = 3, R = 1 -> gain 3/4
+    x = np.zeros((1, 4))
+    P = np.diag([3.0, 3.0, 1.0, 1.0])[None]
+    xn, Pn = kf_update(x, P, np.array([[4.0, -8.0]]), np.eye(2)[None])
+    np.testing.assert_allclose(xn[0, :2], [3.0, -6.0])
+    np.testing.assert_allclose(Pn[0, :2, :2], 0.75 * np.eye(2))
+    np.testing.assert_allclose(Pn[0, 2:, 2:], np.eye(2))
+
+
+def test_gating_and_hungarian():
+    x = np.array([[0.0, 0.0, 0, 0], [10.0, 0.0, 0, 0]])
+    P = np.broadcast_to(np.eye(4), (2, 4, 4)).copy()
+    z = np.array([[10.5, 0.0], [0.2, 0.0], [50.0, 0.0]])
+    R = np.broadcast_to(np.eye(2), (3, 2, 2)).copy()
+    d2 = mahalanobis2(x, P, z, R)
+    assert d2[0, 1] == pytest.approx(0.04 / 2) and d2[1, 0] == pytest.approx(0.25 / 2)
+    rows, cols = associate(d2, gate=13.8)
+    assert sorted(zip(rows.tolist(), cols.tolist())) == [(0, 1), (1, 0)]
+    rows, cols = associate(d2[:, 2:], gate=13.8)  # only the far detection: gated out
+    assert rows.size == 0
+
+
+def test_pure_and_stateful_agree():
+    cfg = TrackerConfig()
+    rng = np.random.default_rng(4)
+    frames = []
+    for k in range(8):
+        pts = np.array([[20.0 + 5 * k, 0.0], [40.0 + 4 * k, -4.0]]) + 0.1 * rng.normal(size=(2, 2))
+        if k == 3:
+            pts = pts[:1]
+        frames.append(_det(pts))
+    prior = np.array([22.0, 0.0])  # new tracks start at about the traffic's speed
+    tr = Tracker(cfg)
+    tr.velocity_prior = prior
+    tracks, next_id = Tracks(), 0
+    for k, (m, c) in enumerate(frames):
+        dt = 0.0 if k == 0 else 0.2
+        truth = np.arange(len(m))
+        a = tr.step(m, c, truth, dt)
+        tracks, next_id = tracker_step(tracks, m, c, truth, dt, cfg, prior, next_id)
+        for f in ("ids", "x", "P", "misses", "hits"):
+            np.testing.assert_array_equal(getattr(a, f), getattr(tracks, f))
+    assert len(tracks) == 2 and tracks.hits.tolist() == [8, 7]
+
+
+def test_pure_step_does_not_modify_its_input():
+    cfg = TrackerConfig()
+    m, c = _det([[0.0, 0.0]])
+    t1, n = tracker_step(Tracks(), m, c, np.zeros(1, int), 0.0, cfg, np.zeros(2), 0)
+    snapshot = {f: getattr(t1, f).copy() for f in ("x", "P", "hits", "misses")}
+    tracker_step(t1, m + 0.1, c, np.zeros(1, int), 0.2, cfg, np.zeros(2), n)
+    for f, v in snapshot.items():
+        np.testing.assert_array_equal(getattr(t1, f), v)
+
+
+def test_birth_and_death():
+    cfg = TrackerConfig(max_misses=2)
+    tr = Tracker(cfg)
+    m, c = _det([[0.0, 0.0]])
+    tr.step(m, c, np.zeros(1, int), 0.0)
+    for _ in range(2):
+        assert len(tr.step(np.zeros((0, 6)), np.zeros((0, 6, 6)), np.zeros(0, int), 0.2)) == 1
+    assert len(tr.step(np.zeros((0, 6)), np.zeros((0, 6, 6)), np.zeros(0, int), 0.2)) == 0
+    tr.step(m, c, np.zeros(1, int), 0.2)
+    assert tr.tracks.ids.tolist() == [1]  # ids are never reused
+    with pytest.raises(ValueError, match="disagree"):
+        tr.step(m, c, np.zeros(2, int), 0.2)
+
+
+def test_nees_is_consistent():
+    """Normalised estimation error squared of a CV target: mean 4 (4 dof), 3 std errors."""
+    q, r, dt = 0.5, 0.25, 0.2
+    cfg = TrackerConfig(process_noise=q, birth_speed_std=5.0)
+    rng = np.random.default_rng(11)
+    F, Q = cv_matrices(dt, q)
+    L = np.linalg.cholesky(Q)
+    nees = []
+    for _ in range(40):
+        tr = Tracker(cfg)
+        tr.velocity_prior = np.array([25.0, 0.0])
+        x = np.array([0.0, 0.0, 25.0 + 5.0 * rng.normal(), 1.0 * rng.normal()])
+        for k in range(40):
+            if k:
+                x = F @ x + L @ rng.normal(size=4)
+            z = x[:2] + np.sqrt(r) * rng.normal(size=2)
+            m, c = _det(z[None], var=r)
+            t = tr.step(m, c, np.zeros(1, int), 0.0 if k == 0 else dt)
+            if k >= 10:
+                e = x - t.x[0]
+                nees.append(e @ np.linalg.solve(t.P[0], e))
+    nees = np.array(nees)
+    # samples within a run are correlated: use the run means (40 independent values)
+    per_run = nees.reshape(40, -1).mean(axis=1)
+    se = per_run.std(ddof=1) / np.sqrt(per_run.size)
+    assert abs(per_run.mean() - 4.0) < 3 * se + 0.05 * 4.0
+    assert np.mean(nees <= chi2.ppf(0.95, 4)) > 0.9
+
+
+def test_library_predict_agrees_with_tracker_algebra():
+    cfg = TrackerConfig()
+    tr = Tracker(cfg)
+    tr.velocity_prior = np.array([20.0, 0.0])
+    for k, pts in enumerate([[[10.0, 0.0], [30.0, -4.0]], [[14.1, 0.05], [33.0, -4.1]]]):
+        m, c = _det(pts)
+        tr.step(m, c, np.arange(2), 0.0 if k == 0 else 0.2)
+    times = np.array([0.0, 0.4, 1.2, 3.2])
+    m1, c1 = predict_tracks(tr.tracks, times, cfg.process_noise)
+    m2, c2 = predict_states(tr.tracks, times, cfg.process_noise)
+    np.testing.assert_allclose(m1, m2, atol=1e-9)
+    np.testing.assert_allclose(c1, c2, atol=1e-9)
+    assert c1[-1, 0, 0, 0] > c1[0, 0, 0, 0] + 1.0  # uncertainty grows over the horizon
