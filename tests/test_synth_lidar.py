@@ -221,7 +221,17 @@ def test_synthetic_scan_resembles_real_kitti_scans():
     counts = np.bincount(res.beam, minlength=64)
     assert len(counts) == 64
     assert np.median(counts) > 0.8 * 2083  # real scans: about 1850-2000 of 2083
-    med_real = np.median(np.concatenate([r[:, 3] for r in real]))
-    assert abs(np.median(res.points[:, 3]) - med_real) < 0.1
-    far = np.linalg.norm(res.points[:, :3], axis=1) > 40
-    assert np.mean(res.points[far, 3] == 0) > 0.3  # real: 0.59 and 0.70
+    # reflectance is randomised per scan: the real medians (0.30, 0.26) lie inside the
+    # spread of synthetic scans, and the typical synthetic scan is close to them
+    med_real = [np.median(r[:, 3]) for r in real]
+    sim = LidarSimulator(LidarConfig.fast())
+    meds, zero_far = [], []
+    for i in range(16):
+        rng = np.random.default_rng([13, i])
+        p = sim.scan(random_scene(rng, "urban" if i % 2 else "highway"), rng)[0]
+        meds.append(np.median(p[:, 3]))
+        far = np.linalg.norm(p[:, :3], axis=1) > 40
+        zero_far.append(np.mean(p[far, 3] == 0))
+    assert min(meds) < min(med_real) and max(meds) > max(med_real)
+    assert abs(np.median(meds) - np.mean(med_real)) < 0.06
+    assert np.median(zero_far) > 0.4  # real: 0.59 and 0.70 of returns beyond 40 m read 0

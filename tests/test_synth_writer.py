@@ -155,3 +155,14 @@ def test_bad_arguments_are_refused(tmp_path, kwargs, field):
             **kwargs}
     with pytest.raises(ValueError, match=field):
         generate_dataset(**args)
+
+
+def test_docstring_examples_run():
+    import doctest
+
+    import detector.synth as pkg
+    from detector.synth import labels, lidar, scenes, writer
+
+    for mod in (pkg, labels, lidar, scenes, writer):
+        result = doctest.testmod(mod, optionflags=doctest.ELLIPSIS)
+        assert result.failed == 0, mod.__name__

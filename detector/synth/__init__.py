@@ -41,13 +41,8 @@ h / 2 on flat ground).
 from detector.synth.lidar import GROUND, MIXED, Ground, LidarConfig, LidarSimulator, ScanResult
 from detector.synth.scenes import PROFILES, Scene, random_scene
 from detector.synth.shapes import CLUTTER
+from detector.synth.writer import generate_dataset
 
 __all__ = ["generate_dataset", "Scene", "LidarConfig", "LidarSimulator", "ScanResult",
            "Ground", "random_scene", "PROFILES", "GROUND", "CLUTTER", "MIXED"]
 
-
-def __getattr__(name):
-    if name == "generate_dataset":
-        from detector.synth.writer import generate_dataset
-        return generate_dataset
-    raise AttributeError(f"module 'detector.synth' has no attribute {name!r}")

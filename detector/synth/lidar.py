@@ -60,6 +60,8 @@ class Ground:
     roughness : amplitude of a smooth undulation of the surface about the plane [m].
     roughness_wavelength, roughness_phase : its wavelengths [m] and phases [rad] along
         x and y.
+    verge_noise : std of the height of off-road returns about the surface (grass,
+        gravel) [m].
     """
 
     z0: float = -1.73
@@ -75,6 +77,7 @@ class Ground:
     roughness: float = 0.0
     roughness_wavelength: tuple[float, float] = (15.0, 9.0)
     roughness_phase: tuple[float, float] = (0.0, 0.0)
+    verge_noise: float = 0.0
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.z0) and -10 < self.z0 < 0):
@@ -86,6 +89,9 @@ class Ground:
                              f"{len(self.marking_dashed)} for {len(self.marking_offsets)}")
         if not (0 <= self.roughness <= 0.2):
             raise ValueError(f"Ground.roughness must lie in [0, 0.2] m, got {self.roughness!r}")
+        if not (0 <= self.verge_noise <= 0.2):
+            raise ValueError(f"Ground.verge_noise must lie in [0, 0.2] m, got "
+                             f"{self.verge_noise!r}")
         if not all(w > 0 for w in self.roughness_wavelength):
             raise ValueError("Ground.roughness_wavelength must be positive, got "
                              f"{self.roughness_wavelength!r}")
@@ -102,6 +108,11 @@ class Ground:
         (lx, ly), (px, py) = self.roughness_wavelength, self.roughness_phase
         return self.roughness * np.sin(2 * np.pi * np.asarray(x) / lx + px) * np.cos(
             2 * np.pi * np.asarray(y) / ly + py)
+
+    def on_road(self, x, y) -> np.ndarray:
+        """Whether (x, y) lies on the road surface."""
+        v = -np.sin(self.road_yaw) * np.asarray(x) + np.cos(self.road_yaw) * np.asarray(y)
+        return np.abs(v - self.road_offset) <= self.road_half_width
 
     def reflectance(self, x, y) -> np.ndarray:
         """Base reflectance of the ground surface at (x, y)."""
@@ -529,6 +540,10 @@ class LidarSimulator:
 
         t_meas = t + bias[beam] + (rng.normal(0, noise_std, len(t)) if noise_std > 0 else 0.0)
         pts = d * t_meas[:, None]
+        if ground.verge_noise > 0:
+            verge = np.flatnonzero(own == GROUND)
+            verge = verge[~ground.on_road(pts[verge, 0], pts[verge, 1])]
+            pts[verge, 2] += rng.normal(0, ground.verge_noise, len(verge))
         points = np.c_[pts, refl].astype(np.float32)[keep]
         own = own[keep]
         n_points = np.bincount(own[own >= 0], minlength=n_obj)[:n_obj] if n_obj else \

@@ -18,6 +18,8 @@ Headings follow the streets: moving and parked cars along the road (0 or pi, a f
 degrees of spread), perpendicular parking rows and cross-street traffic near +-pi/2,
 and a uniform part (cars in yards and lots, pedestrians wandering): 91 % of headings
 lie within 10 degrees of 0, +-90 or 180 degrees (a uniform law would give 44 %).
+Urban scenes also hold unlabelled lorries (``TRUCK_RATE``), street furniture, trees,
+hedges and buildings as background.
 
 The highway profile has 2-4 lanes of 4 m each way, a median barrier, guard rails and
 roadside vegetation, with cars (8 % vans, no trucks) at highway spacing (10-60 m gaps)
@@ -48,6 +50,8 @@ PED_RATE = 7.0
 """Mean pedestrians placed in an urban scene (Poisson; some fail to find room)."""
 CYCLIST_RATE = 3.0
 """Mean cyclists placed in an urban scene (Poisson)."""
+TRUCK_RATE = 0.6
+"""Mean unlabelled lorries in an urban scene (Poisson): clutter, not a detection class."""
 _EGO = np.array([-0.9, 0.0, 0.0, 5.2, 2.2, 2.0, 0.0])  # sensor's own vehicle footprint
 
 
@@ -197,16 +201,20 @@ class _Layout:
         self._obs[self._n_obs:n] = boxes
         self._n_obs = n
 
+    def fits(self, b: np.ndarray, margin: float) -> bool:
+        """Whether footprint ``b`` (7,) is clear of everything placed so far."""
+        if np.hypot(b[0], b[1]) > SPAWN_RANGE:
+            return False
+        obs = self._obs[:self._n_obs]
+        reach = np.hypot(b[3], b[4]) / 2 + np.hypot(obs[:, 3], obs[:, 4]) / 2 + margin
+        near = np.hypot(obs[:, 0] - b[0], obs[:, 1] - b[1]) <= reach
+        return not (near.any() and footprints_overlap(b, obs[near], margin).any())
+
     def try_add(self, cls: str, x: float, y: float, heading: float, margin: float = 0.25,
                 size=None) -> bool:
         l, w, h = sample_sizes(self.rng, [cls])[0] if size is None else size
         b = np.array([x, y, 0.0, l, w, h, heading])
-        if np.hypot(x, y) > SPAWN_RANGE:
-            return False
-        obs = self._obs[:self._n_obs]
-        reach = np.hypot(l, w) / 2 + np.hypot(obs[:, 3], obs[:, 4]) / 2 + margin
-        near = np.hypot(obs[:, 0] - x, obs[:, 1] - y) <= reach
-        if near.any() and footprints_overlap(b, obs[near], margin).any():
+        if not self.fits(b, margin):
             return False
         self.boxes.append(b)
         self.classes.append(cls)
@@ -483,6 +491,17 @@ def urban_scene(rng) -> Scene:
         for _try in range(6):
             if lay.try_add("Cyclist", rng.uniform(-SPAWN_RANGE, SPAWN_RANGE), y, heading):
                 break
+    # unlabelled lorries in the lanes and parking lanes
+    rng_lanes = np.r_[centres, y_lo + 1.3, y_hi - 1.3]
+    for _ in range(rng.poisson(TRUCK_RATE)):
+        rng_y = rng.choice(rng_lanes)
+        size = (rng.uniform(6.5, 12.0), rng.uniform(2.3, 2.55), rng.uniform(2.8, 3.8))
+        heading = (0.0 if rng.random() < 0.5 else np.pi) + np.radians(rng.normal(0, 2))
+        for _try in range(4):
+            b = np.array([rng.uniform(-60, 60), rng_y, size[2] / 2, *size, heading])
+            if lay.fits(b, 0.5):
+                lay.add_clutter(shapes.truck(b, rng.random(3), rng.uniform(0.1, 0.6)))
+                break
     # the uniform part: vehicles at any heading in yards, lots and driveways
     for _ in range(rng.poisson(1.5)):
         side = rng.choice([-1.0, 1.0])
@@ -502,12 +521,13 @@ def _ground(rng, offset, half_width, yaw, markings) -> Ground:
                   slope=(float(rng.normal(0, 0.015)), float(rng.normal(0, 0.01))),
                   road_yaw=float(yaw), road_offset=float(offset),
                   road_half_width=float(half_width),
-                  road_reflectance=rng.uniform(0.22, 0.45),
-                  side_reflectance=rng.uniform(0.25, 0.55),
+                  road_reflectance=rng.uniform(0.25, 0.5),
+                  side_reflectance=rng.uniform(0.25, 0.6),
                   marking_reflectance=rng.uniform(0.6, 0.95),
                   marking_offsets=tuple(float(m[0]) for m in markings),
                   marking_dashed=tuple(bool(m[1]) for m in markings),
                   roughness=float(rng.uniform(0.0, 0.05)),
+                  verge_noise=float(rng.uniform(0.0, 0.05)),
                   roughness_wavelength=(float(rng.uniform(6, 30)), float(rng.uniform(4, 20))),
                   roughness_phase=(float(rng.uniform(0, 2 * np.pi)),
                                    float(rng.uniform(0, 2 * np.pi))))

@@ -268,6 +268,33 @@ def object_primitives(boxes, classes, shape_params, reflectance) -> Primitives:
 # ----------------------------------------------------------------------------- clutter
 
 
+def truck(box, u, paint) -> Primitives:
+    """An unlabelled lorry (KITTI's 'Truck' is not a detection class; seen as clutter it
+    teaches the detector that large boxes are not cars): a cab in front of a cargo box.
+
+    Parameters
+    ----------
+    box : (7,) ``[x, y, z, l, w, h, yaw]``, z the vertical centre.
+    u : (3,) shape parameters in [0, 1]; paint : base reflectance.
+    """
+    b = _Builder()
+    l, w, h = box[3:6]
+    cab_l = 1.9 + 0.6 * u[0]
+    cab_h = h * (0.7 + 0.15 * u[1])
+    clear = 0.35
+    for x in (l / 2 - cab_l / 2, -l / 2 + 1.2, -l / 2 + 2.5 * (0.5 + u[2] / 2)):
+        b.add(BOX, (x, 0.0, 0.5), (0.5, w / 2 - 0.05, 0.5 - 0.005), CLUTTER, TIRE, 0.06)
+    b.add(BOX, (l / 2 - cab_l / 2, 0.0, (clear + cab_h) / 2),
+          (cab_l / 2 - 0.01, w / 2, (cab_h - clear) / 2), CLUTTER, PAINT, paint)
+    b.add(BOX, (l / 2 - 0.05, 0.0, cab_h * 0.75), (0.04, w / 2 - 0.1, cab_h * 0.15), CLUTTER,
+          GLASS, 0.04, 0.5)
+    cargo_l = l - cab_l - 0.3
+    b.add(BOX, (-l / 2 + cargo_l / 2, 0.0, (0.9 + h) / 2), (cargo_l / 2, w / 2, (h - 0.9) / 2),
+          CLUTTER, PAINT, min(1.0, paint + 0.2 * u[1]))
+    b.add(BOX, (-l / 2 + 0.015, 0.0, 0.6), (0.015, 0.26, 0.06), CLUTTER, PLATE, 0.95)
+    return b.build(np.asarray(box, dtype=np.float64))
+
+
 def _clutter(kind, geom, material, refl, transmit=0.0) -> Primitives:
     geom = np.atleast_2d(np.asarray(geom, dtype=np.float64))
     m = len(geom)
