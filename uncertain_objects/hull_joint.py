@@ -113,9 +113,10 @@ def joint_sets(mean: np.ndarray, cov: np.ndarray, p: np.ndarray):
 def joint_support(mean: np.ndarray, cov: np.ndarray, p: np.ndarray, psi: np.ndarray):
     """Support values h (N, K) of the joint hulls at levels p (N,) in normal angles psi."""
     s = joint_sets(mean, cov, p)
-    n = np.stack([np.cos(psi), np.sin(psi)], axis=-1)  # (N, K, 2)
-    centre = np.einsum("nkd,nd->nk", n, mean[:, :2])
-    quad = np.einsum("nki,nij,nkj->nk", n, cov[:, :2, :2], n)
+    c, t = np.cos(psi), np.sin(psi)
+    centre = c * mean[:, 0, None] + t * mean[:, 1, None]
+    quad = (c * c * cov[:, 0, 0, None] + 2.0 * c * t * cov[:, 0, 1, None]
+            + t * t * cov[:, 1, 1, None])
     spread = np.sqrt(s["chi2"][:, None] * np.maximum(quad, 0.0))
     return centre + spread + rotating_box_support(psi, s["phi_c"], s["delta"], s["l_u"],
                                                   s["w_u"])
