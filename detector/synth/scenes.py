@@ -517,8 +517,10 @@ def urban_scene(rng) -> Scene:
 
 
 def _ground(rng, offset, half_width, yaw, markings) -> Ground:
-    return Ground(z0=-1.73 + rng.normal(0, 0.03),
-                  slope=(float(rng.normal(0, 0.015)), float(rng.normal(0, 0.01))),
+    # the real fixture scans put the near ground 1.63-1.76 m below the sensor, with
+    # gradients of 1-2 % along and across (vehicle pitch and roll, road camber)
+    return Ground(z0=float(np.clip(-1.71 + rng.normal(0, 0.06), -1.9, -1.5)),
+                  slope=(float(rng.normal(0, 0.015)), float(rng.normal(0, 0.015))),
                   road_yaw=float(yaw), road_offset=float(offset),
                   road_half_width=float(half_width),
                   road_reflectance=rng.uniform(0.25, 0.5),
