@@ -185,3 +185,16 @@ def test_vertices_ccw_convex():
         e = np.roll(v, -1, axis=0) - v
         cross = e[:, 0] * np.roll(e[:, 1], -1) - e[:, 1] * np.roll(e[:, 0], -1)
         assert (cross >= -1e-9 * np.abs(e).max() ** 2).all(), name
+
+
+def test_hull_is_frame_equivariant():
+    # the hull of the box seen from another frame is the hull moved to that frame
+    tx, ty, th = 5.0, -3.0, 0.7
+    R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    for name in CATALOGUE_NAMES:
+        box = CATALOGUE[name]
+        moved = confidence_hull(box.transform((tx, ty, th)), 0.9).vertices
+        expect = confidence_hull(box, 0.9).vertices @ R.T + [tx, ty]
+        d = np.linalg.norm(moved[:, None, :] - expect[None], axis=-1)
+        assert len(moved) == len(expect), name
+        assert d.min(axis=1).max() < 1e-9 and d.min(axis=0).max() < 1e-9, name
