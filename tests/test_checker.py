@@ -32,11 +32,12 @@ def pairwise(egos, hulls) -> np.ndarray:
                      for e in egos], dtype=bool).reshape(len(egos), len(hulls))
 
 
-def test_query_agrees_with_pairwise_collides():
+@pytest.mark.parametrize("narrowphase", ["sat", "fcl"])
+def test_query_agrees_with_pairwise_collides(narrowphase):
     rng = np.random.default_rng(31)
     hulls = random_hulls(rng, 40)
     egos = random_rects(rng, 30)
-    checker = CollisionChecker(hulls)
+    checker = CollisionChecker(hulls, narrowphase=narrowphase)
     got = checker.query(egos)
     ref = np.array([[collides(e, h) for h in hulls] for e in egos])
     assert got.shape == (30, 40)
@@ -45,11 +46,12 @@ def test_query_agrees_with_pairwise_collides():
     np.testing.assert_array_equal(got, pairwise(egos, hulls))
 
 
-def test_moved_ego_objects_give_fresh_answers():
+@pytest.mark.parametrize("narrowphase", ["sat", "fcl"])
+def test_moved_ego_objects_give_fresh_answers(narrowphase):
     """Queries reuse and move the ego boxes; every answer must match a fresh check."""
     rng = np.random.default_rng(32)
     hulls = random_hulls(rng, 25, spread=10)
-    checker = CollisionChecker(hulls)
+    checker = CollisionChecker(hulls, narrowphase=narrowphase)
     for _ in range(5):
         egos = random_rects(rng, 12, spread=10)
         np.testing.assert_array_equal(checker.query(egos), pairwise(egos, hulls))
@@ -58,16 +60,20 @@ def test_moved_ego_objects_give_fresh_answers():
     np.testing.assert_array_equal(checker.query(egos), pairwise(egos, hulls))
     egos = random_hulls(rng, 12, spread=10)
     np.testing.assert_array_equal(checker.query(egos), pairwise(egos, hulls))
+    # Clockwise rectangles.
+    egos = random_rects(rng, 12, spread=10)[:, ::-1]
+    np.testing.assert_array_equal(checker.query(egos), pairwise(egos, hulls))
 
 
-def test_time_indexed_trajectories_agree_with_pairwise():
+@pytest.mark.parametrize("narrowphase", ["sat", "fcl"])
+def test_time_indexed_trajectories_agree_with_pairwise(narrowphase):
     rng = np.random.default_rng(33)
     n_steps, n_traj = 6, 5
     hulls = [random_hulls(rng, int(rng.integers(0, 12)), spread=15) for _ in range(n_steps)]
     x = np.linspace(-15, 15, n_steps)
     ego = np.stack([box_corners(x, np.full(n_steps, lane), 0.0, 4.5, 1.9)
                     for lane in np.linspace(-12, 12, n_traj)])
-    checker = CollisionChecker(hulls)
+    checker = CollisionChecker(hulls, narrowphase=narrowphase)
     assert checker.n_hulls == [len(h) for h in hulls]
     res = checker.query_trajectories(ego)
     ref = np.zeros((n_traj, n_steps), dtype=bool)
@@ -124,3 +130,5 @@ def test_bad_inputs():
         checker.query_trajectories(np.zeros((2, 3, 4, 2)))
     assert checker.query(np.zeros((0, 4, 2))).shape == (0, 1)
     assert CollisionChecker([]).query([sq]).shape == (1, 0)
+    with pytest.raises(ValueError, match="sat"):
+        CollisionChecker([sq], narrowphase="gjk")

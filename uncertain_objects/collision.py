@@ -13,10 +13,34 @@ from typing import NamedTuple
 import numpy as np
 
 from uncertain_objects import fcl_adapter as fa
-from uncertain_objects.geometry import as_polygon, signed_distance, swept_polygon
+from uncertain_objects.geometry import (
+    as_polygon,
+    max_separation_many,
+    signed_distance,
+    swept_polygon,
+)
+from uncertain_objects.hull import Hull
 
 # Relative tolerance for recognising rectangles among ego footprints.
 _RECT_TOL = 1e-9
+#: Narrowphase choices of CollisionChecker: exact separating axes in numpy over all
+#: candidate pairs at once, or one FCL GJK query per pair on convex prisms.
+NARROWPHASES = ("sat", "fcl")
+# Candidate pairs per vectorised narrowphase block (bounds memory).
+_SAT_BLOCK = 4096
+
+
+def _pad(polys: list[np.ndarray]) -> np.ndarray:
+    """Stack CCW polygons (K_i, 2) into (N, K, 2), repeating each one's last vertex."""
+    sizes = {len(q) for q in polys}
+    if len(sizes) == 1:
+        return np.stack(polys).astype(np.float64, copy=False)
+    k = max(sizes)
+    out = np.empty((len(polys), k, 2))
+    for i, q in enumerate(polys):
+        out[i, : len(q)] = q
+        out[i, len(q):] = q[-1]
+    return out
 
 
 def collides(a: object, b: object) -> bool:
@@ -62,6 +86,8 @@ def distance(a: object, b: object) -> float:
 
 
 def _is_hull_like(x: object) -> bool:
+    if type(x) is Hull:
+        return True
     if getattr(x, "vertices", None) is not None or getattr(x, "geom_type", None) is not None:
         return True
     try:
@@ -134,14 +160,20 @@ class CollisionChecker:
         (a list over T, or a mapping from step key to sequence; a mapping's steps are
         taken in sorted key order). A step may hold no hulls.
 
+    narrowphase : {"sat", "fcl"}
+        How candidate pairs found by the broadphase are decided: ``"sat"`` (default)
+        tests all of them at once with exact separating axes in numpy; ``"fcl"`` runs
+        one FCL GJK query per pair on convex prisms (built the first time a hull is a
+        candidate, then cached). Both count touching as meeting; ``"fcl"`` also counts
+        gaps below about 1e-6 m.
+
     Notes
     -----
-    Each hull enters an FCL dynamic AABB tree as an axis-aligned proxy box; the exact
-    prism used for the narrowphase is built the first time a proxy meets an ego
-    footprint, so hulls far from every candidate cost only their proxy. Time steps
+    Each hull enters an FCL dynamic AABB tree as an axis-aligned proxy box. Time steps
     live in separate z slabs (see :mod:`uncertain_objects.fcl_adapter`), so one tree
-    serves all of them. Rectangular ego footprints become ``fcl.Box`` objects that are
-    kept and moved between queries of the same size instead of rebuilt.
+    serves all of them and one tree-against-tree query finds every candidate pair.
+    Rectangular ego footprints become ``fcl.Box`` objects that are kept and moved
+    between queries of the same size instead of rebuilt.
 
     Examples
     --------
@@ -151,12 +183,18 @@ class CollisionChecker:
     [[True, False], [False, False]]
     """
 
-    def __init__(self, hulls: Sequence | Mapping) -> None:
+    def __init__(self, hulls: Sequence | Mapping, narrowphase: str = "sat") -> None:
+        if narrowphase not in NARROWPHASES:
+            raise ValueError(f"narrowphase must be one of {list(NARROWPHASES)}, "
+                             f"got {narrowphase!r}")
+        self.narrowphase: str = narrowphase
         steps, per_step = self._parse(hulls)
         self.steps: tuple = tuple(steps)
         self.timed: bool = not (len(steps) == 1 and steps[0] is None)
+        # A Hull's vertices are validated CCW convex polygons already.
         self._polys: list[list[np.ndarray]] = [
-            [as_polygon(h, f"hulls[{key!r}][{j}]" if self.timed else f"hulls[{j}]")
+            [h.vertices if type(h) is Hull else
+             as_polygon(h, f"hulls[{key!r}][{j}]" if self.timed else f"hulls[{j}]")
              for j, h in enumerate(items)]
             for key, items in zip(steps, per_step)
         ]
@@ -165,19 +203,18 @@ class CollisionChecker:
         flat = [p for step in self._polys for p in step]
         if len(flat) >= fa.MAX_CODES:
             raise ValueError(f"hulls holds {len(flat)} polygons, at most {fa.MAX_CODES - 1}")
+        self._step_of = np.repeat(np.arange(len(self._polys)), [len(s) for s in self._polys])
+        self._index_of = np.concatenate([np.arange(len(s)) for s in self._polys] + [[]]).astype(int)
+        self._hull_pad = _pad(flat) if flat and narrowphase == "sat" else None
         if flat:
             sizes = np.array([len(p) for p in flat])
             starts = np.r_[0, np.cumsum(sizes)[:-1]]
             allv = np.concatenate(flat)
-            lo = np.column_stack([np.minimum.reduceat(allv[:, d], starts) for d in (0, 1)])
-            hi = np.column_stack([np.maximum.reduceat(allv[:, d], starts) for d in (0, 1)])
-            objects, keys, code = [], [], 0
-            for s, step in enumerate(self._polys):
-                for j in range(len(step)):
-                    objects.append(fa.aabb_object(lo[code], hi[code], layer=s, code=code))
-                    keys.append((s, j, code))
-                    code += 1
-            self._broadphase.add(objects, keys)
+            lo = np.minimum.reduceat(allv, starts, axis=0)
+            hi = np.maximum.reduceat(allv, starts, axis=0)
+            codes = np.arange(len(flat))
+            proxies, zs = fa.aabb_objects(lo, hi, self._step_of, codes)
+            self._broadphase.add(proxies, codes.tolist(), zs)
             self._broadphase.setup()
         self._ego_pool: dict[tuple, tuple[fa.Broadphase, list]] = {}
 
@@ -208,16 +245,20 @@ class CollisionChecker:
         """Number of hulls per time step."""
         return [len(step) for step in self._polys]
 
-    def _hull_prism(self, s: int, j: int, code: int):
-        key = (s, j)
-        obj = self._prisms.get(key)
+    def _hull_prism(self, code: int):
+        obj = self._prisms.get(code)
         if obj is None:
+            s, j = int(self._step_of[code]), int(self._index_of[code])
             obj = fa.prism_object(self._polys[s][j], layer=s, code=code)
-            self._prisms[key] = obj
+            self._prisms[code] = obj
         return obj
 
     def _ego_broadphase(self, polys: list | np.ndarray, layers: np.ndarray, name: str):
-        """Ego objects in a broadphase: (broadphase, objects), keys are slot indices."""
+        """Ego objects in a broadphase: (broadphase, objects, padded CCW vertices (n, K, 2)).
+
+        Keys are slot indices. Same-size rectangles reuse pooled ``fcl.Box`` objects,
+        moved to their new poses; other polygons become fresh prisms.
+        """
         n = len(polys)
         if n >= fa.MAX_CODES:
             raise ValueError(f"{name} holds {n} footprints, at most {fa.MAX_CODES - 1}")
@@ -233,44 +274,58 @@ class CollisionChecker:
         if poses is not None and np.ptp(poses[:, 3]) <= _RECT_TOL * poses[:, 3].max() and (
             np.ptp(poses[:, 4]) <= _RECT_TOL * poses[:, 4].max()
         ):
+            # Counter-clockwise corners for the separating-axis narrowphase.
+            e0, e1 = arr[:, 1] - arr[:, 0], arr[:, 2] - arr[:, 1]
+            cw = e0[:, 0] * e1[:, 1] - e0[:, 1] * e1[:, 0] < 0
+            ccw = np.where(cw[:, None, None], arr[:, ::-1], arr)
             size = (n, float(poses[0, 3]), float(poses[0, 4]), tuple(layers.tolist()))
             pooled = self._ego_pool.get(size)
             if pooled is None:
                 geom = fa.box_geometry(poses[0, 3], poses[0, 4])
-                objs = [fa.box_object(geom, *poses[i, :3], layer=int(layers[i]), code=i,
-                                      ego=True) for i in range(n)]
+                objs, zs = fa.box_objects(geom, poses[:, :3], layers, np.arange(n), ego=True)
                 bp = fa.Broadphase()
-                bp.add(objs, list(range(n)))
+                bp.add(objs, list(range(n)), zs)
                 bp.setup()
                 self._ego_pool.clear()
                 self._ego_pool[size] = (bp, objs)
-                return bp, objs
+                return bp, objs, ccw
             bp, objs = pooled
-            for i, obj in enumerate(objs):
-                fa.set_box_pose(obj, *poses[i, :3], layer=int(layers[i]), code=i, ego=True)
+            fa.set_box_poses(objs, poses[:, :3], layers, np.arange(n), ego=True)
             bp.update()
-            return bp, objs
+            return bp, objs, ccw
         checked = [as_polygon(p, f"{name}[{i}]") for i, p in enumerate(polys)]
         objs = [fa.prism_object(p, layer=int(layers[i]), code=i, ego=True)
                 for i, p in enumerate(checked)]
         bp = fa.Broadphase()
         bp.add(objs, list(range(n)))
         bp.setup()
-        return bp, objs
+        return bp, objs, _pad(checked)
 
     def _hits(self, polys, layers: np.ndarray, name: str) -> list[tuple[int, int, int]]:
         """(ego slot, step index, hull index) of every colliding pair, sorted."""
         if len(polys) == 0 or len(self._broadphase) == 0:
             return []
-        bp, objs = self._ego_broadphase(polys, layers, name)
-        hits = []
-        for (s, j, code), slot in self._broadphase.candidate_pairs(bp):
-            if int(layers[slot]) != s:  # cannot happen with separate slabs; kept as a guard
-                continue
-            if fa.collide(objs[slot], self._hull_prism(s, j, code)):
-                hits.append((slot, s, j))
-        hits.sort()
-        return hits
+        bp, objs, ego_pad = self._ego_broadphase(polys, layers, name)
+        pairs = np.array(self._broadphase.candidate_pairs(bp), dtype=np.int64).reshape(-1, 2)
+        codes, slots = pairs[:, 0], pairs[:, 1]
+        # Separate slabs keep steps apart; the check is kept as a guard.
+        same = self._step_of[codes] == layers[slots]
+        codes, slots = codes[same], slots[same]
+        if self.narrowphase == "sat":
+            hit = np.zeros(len(codes), dtype=bool)
+            for b in range(0, len(codes), _SAT_BLOCK):
+                c, e = codes[b:b + _SAT_BLOCK], slots[b:b + _SAT_BLOCK]
+                ego, hull = ego_pad[e], self._hull_pad[c]
+                scale = 1.0 + np.maximum(np.abs(ego).max(axis=(1, 2)),
+                                         np.abs(hull).max(axis=(1, 2)))
+                # Touching counts as meeting; round-off of 1e-12 relative counts too.
+                hit[b:b + _SAT_BLOCK] = max_separation_many(ego, hull) <= 1e-12 * scale
+        else:
+            hit = np.array([fa.collide(objs[e], self._hull_prism(c))
+                            for c, e in zip(codes.tolist(), slots.tolist())], dtype=bool)
+        codes, slots = codes[hit], slots[hit]
+        return sorted(zip(slots.tolist(), self._step_of[codes].tolist(),
+                          self._index_of[codes].tolist()))
 
     def query(self, ego_polygons: Sequence, step: object = None) -> np.ndarray:
         """Which ego polygons meet which hulls.

@@ -77,17 +77,19 @@ def box_geometry(length: float, width: float, height: float = PRISM_HEIGHT) -> f
     return fcl.Box(float(length), float(width), float(height))
 
 
-def _rotation_z(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+def layer_bases(layers: np.ndarray, codes: np.ndarray, ego: bool) -> np.ndarray:
+    """z of the bottom of each object's slab, identification offset included [m]."""
+    layers = np.asarray(layers, dtype=np.int64)
+    codes = np.asarray(codes, dtype=np.int64)
+    if codes.size and (codes.min() < 0 or codes.max() >= MAX_CODES):
+        raise ValueError(f"codes must lie in [0, {MAX_CODES}), got {codes.min()}..{codes.max()}")
+    offset = -(codes + 1) * Z_CODE_STEP if ego else codes * Z_CODE_STEP
+    return layers * LAYER_SPACING + offset
 
 
 def layer_base(layer: int, code: int, ego: bool) -> float:
-    """z of the bottom of an object's slab, identification offset included [m]."""
-    if not 0 <= code < MAX_CODES:
-        raise ValueError(f"code must lie in [0, {MAX_CODES}), got {code}")
-    offset = -(code + 1) * Z_CODE_STEP if ego else code * Z_CODE_STEP
-    return layer * LAYER_SPACING + offset
+    """Scalar :func:`layer_bases`."""
+    return float(layer_bases(np.array([layer]), np.array([code]), ego)[0])
 
 
 def prism_object(vertices: np.ndarray, layer: int = 0, code: int = 0,
@@ -98,31 +100,46 @@ def prism_object(vertices: np.ndarray, layer: int = 0, code: int = 0,
     return fcl.CollisionObject(geom, tf)
 
 
-def box_object(geometry: fcl.Box, x: float, y: float, yaw: float, layer: int = 0,
-               code: int = 0, ego: bool = False) -> fcl.CollisionObject:
-    """A collision object for a box geometry with its centre at (x, y), turned by yaw."""
-    obj = fcl.CollisionObject(geometry, fcl.Transform())
-    set_box_pose(obj, x, y, yaw, layer, code, ego)
-    return obj
+def _box_transforms(poses: np.ndarray, layers: np.ndarray, codes: np.ndarray,
+                    ego: bool) -> tuple[np.ndarray, np.ndarray]:
+    poses = np.asarray(poses, dtype=np.float64)
+    n = len(poses)
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    rot = np.zeros((n, 3, 3))
+    rot[:, 0, 0], rot[:, 0, 1], rot[:, 1, 0], rot[:, 1, 1] = c, -s, s, c
+    rot[:, 2, 2] = 1.0
+    trans = np.empty((n, 3))
+    trans[:, :2] = poses[:, :2]
+    trans[:, 2] = layer_bases(layers, codes, ego) + 0.5 * PRISM_HEIGHT
+    return rot, trans
 
 
-def set_box_pose(obj: fcl.CollisionObject, x: float, y: float, yaw: float, layer: int = 0,
-                 code: int = 0, ego: bool = False) -> None:
-    """Move a box object (centred geometry) to a new pose without rebuilding it."""
-    z = layer_base(layer, code, ego) + 0.5 * PRISM_HEIGHT
-    obj.setTransform(fcl.Transform(_rotation_z(yaw), np.array([x, y, z])))
+def box_objects(geometry: fcl.Box, poses: np.ndarray, layers: np.ndarray, codes: np.ndarray,
+                ego: bool = False) -> tuple[list[fcl.CollisionObject], np.ndarray]:
+    """Objects sharing one box geometry at poses (N, 3) = (x, y, yaw), with their z (N,)."""
+    rot, trans = _box_transforms(poses, layers, codes, ego)
+    objs = [fcl.CollisionObject(geometry, fcl.Transform(r, t)) for r, t in zip(rot, trans)]
+    return objs, trans[:, 2]
 
 
-def aabb_object(lo: np.ndarray, hi: np.ndarray, layer: int = 0, code: int = 0,
-                ego: bool = False) -> fcl.CollisionObject:
-    """An axis-aligned box object spanning [lo, hi] in x-y: a cheap broadphase proxy."""
+def set_box_poses(objects: list[fcl.CollisionObject], poses: np.ndarray, layers: np.ndarray,
+                  codes: np.ndarray, ego: bool = False) -> None:
+    """Move box objects to poses (N, 3) = (x, y, yaw) without rebuilding them."""
+    rot, trans = _box_transforms(poses, layers, codes, ego)
+    for obj, r, t in zip(objects, rot, trans):
+        obj.setTransform(fcl.Transform(r, t))
+
+
+def aabb_objects(lo: np.ndarray, hi: np.ndarray, layers: np.ndarray,
+                 codes: np.ndarray) -> tuple[list[fcl.CollisionObject], np.ndarray]:
+    """Hull proxies: axis-aligned boxes spanning [lo, hi] (N, 2), with their z (N,)."""
     ext = np.maximum(np.asarray(hi, float) - np.asarray(lo, float), 1e-9)
-    centre = 0.5 * (np.asarray(hi, float) + np.asarray(lo, float))
-    z = layer_base(layer, code, ego) + 0.5 * PRISM_HEIGHT
-    return fcl.CollisionObject(
-        fcl.Box(float(ext[0]), float(ext[1]), PRISM_HEIGHT),
-        fcl.Transform(np.array([centre[0], centre[1], z])),
-    )
+    centre = np.empty((len(ext), 3))
+    centre[:, :2] = 0.5 * (np.asarray(hi, float) + np.asarray(lo, float))
+    centre[:, 2] = layer_bases(layers, codes, False) + 0.5 * PRISM_HEIGHT
+    objs = [fcl.CollisionObject(fcl.Box(ex, ey, PRISM_HEIGHT), fcl.Transform(centre[i]))
+            for i, (ex, ey) in enumerate(ext.tolist())]
+    return objs, centre[:, 2]
 
 
 def collide(o1: fcl.CollisionObject, o2: fcl.CollisionObject) -> bool:
@@ -142,7 +159,7 @@ def collide_polygons(a: np.ndarray, b: np.ndarray) -> bool:
 class Broadphase:
     """An FCL dynamic AABB tree over keyed objects.
 
-    Objects must be made by this module's ``*_object`` functions with a (layer, code,
+    Objects must be made by this module's ``*_object(s)`` functions with a (layer, code,
     ego) that is unique per object: the callback identifies objects by their z.
     """
 
@@ -151,15 +168,22 @@ class Broadphase:
         self._keys: dict[float, Hashable] = {}
         self._objects: list[fcl.CollisionObject] = []
 
-    def add(self, objects: list[fcl.CollisionObject], keys: list[Hashable]) -> None:
-        """Register objects with their keys (call :meth:`setup` afterwards)."""
+    def add(self, objects: list[fcl.CollisionObject], keys: list[Hashable],
+            zs: np.ndarray | None = None) -> None:
+        """Register objects with their keys (call :meth:`setup` afterwards).
+
+        ``zs`` are the objects' translation z as set (read back from FCL when omitted).
+        """
         if len(objects) != len(keys):
             raise ValueError(f"objects and keys differ in length: {len(objects)} != {len(keys)}")
-        for obj, key in zip(objects, keys):
-            z = float(obj.getTranslation()[2])
-            if z in self._keys:
-                raise ValueError(f"two objects share the identification z {z!r}")
-            self._keys[z] = key
+        if zs is None:
+            zs = [float(obj.getTranslation()[2]) for obj in objects]
+        else:
+            zs = np.asarray(zs, dtype=np.float64).tolist()
+        before = len(self._keys)
+        self._keys.update(zip(zs, keys))
+        if len(self._keys) != before + len(objects):
+            raise ValueError("two objects share an identification z")
         self._objects.extend(objects)
         self._manager.registerObjects(objects)
 
@@ -168,7 +192,7 @@ class Broadphase:
         self._manager.setup()
 
     def update(self) -> None:
-        """Refit the tree after objects were moved with ``set_box_pose``."""
+        """Refit the tree after objects were moved with :func:`set_box_poses`."""
         self._manager.update()
 
     def __len__(self) -> int:

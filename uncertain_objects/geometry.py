@@ -329,13 +329,20 @@ def max_separation_many(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """
 
     def gaps(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-        e = np.roll(p, -1, axis=1) - p
-        nrm = np.stack([e[..., 1], -e[..., 0]], axis=-1)
-        length = np.linalg.norm(nrm, axis=-1)
+        e = np.concatenate((p[:, 1:], p[:, :1]), axis=1) - p
+        nx, ny = e[..., 1], -e[..., 0]
+        length = np.sqrt(nx * nx + ny * ny)
         ok = length > 0
-        nrm = nrm / np.where(ok, length, 1.0)[..., None]
-        own = np.einsum("bkd,bkd->bk", nrm, p)  # the edge's own offset = max over p
-        other = np.einsum("bkd,bjd->bkj", nrm, q).min(axis=2)
+        safe = np.where(ok, length, 1.0)
+        nx, ny = nx / safe, ny / safe
+        own = nx * p[..., 0] + ny * p[..., 1]  # the edge's own offset = max over p
+        qx, qy = q[:, None, :, 0], q[:, None, :, 1]
+        if q.shape[1] <= 8:  # running minimum: reductions over tiny axes are slow
+            other = nx * qx[..., 0] + ny * qy[..., 0]
+            for j in range(1, q.shape[1]):
+                other = np.minimum(other, nx * qx[..., j] + ny * qy[..., j])
+        else:
+            other = (nx[..., None] * qx + ny[..., None] * qy).min(axis=2)
         return np.where(ok, other - own, -np.inf).max(axis=1)
 
     return np.maximum(gaps(a, b), gaps(b, a))
