@@ -235,3 +235,24 @@ def test_synthetic_scan_resembles_real_kitti_scans():
     assert min(meds) < min(med_real) and max(meds) > max(med_real)
     assert abs(np.median(meds) - np.mean(med_real)) < 0.06
     assert np.median(zero_far) > 0.4  # real: 0.59 and 0.70 of returns beyond 40 m read 0
+
+
+def test_number_plates_are_brighter_than_paint():
+    box = np.array([8.0, 0.0, -0.98, 4.0, 1.7, 1.5, 0.0])  # rear face towards the sensor
+    scene = Scene([box], ["Car"], np.full((1, 6), 0.5), [0.2])
+    res = LidarSimulator(LidarConfig()).cast(scene, np.random.default_rng(6))
+    p = res.points[res.owner == 0]
+    plate_z = box[2] - box[5] / 2 + 0.19 + 0.2 + 0.075  # shape parameters all 0.5
+    on_plate = (np.abs(p[:, 1]) < 0.24) & (np.abs(p[:, 2] - plate_z) < 0.05)
+    on_plate &= p[:, 0] < box[0] - box[3] / 2 + 0.05
+    assert on_plate.sum() >= 5
+    assert np.median(p[on_plate, 3]) > 0.6 > np.median(p[~on_plate, 3])
+
+
+def test_dropouts_remove_a_few_returns():
+    ideal = LidarSimulator(FAST_IDEAL).cast(wall_scene(10.0), np.random.default_rng(0))
+    noisy = LidarSimulator(LidarConfig.fast()).cast(wall_scene(10.0), np.random.default_rng(0))
+    n_ideal = np.sum(ideal.owner == CLUTTER)
+    n_noisy = np.sum(noisy.owner == CLUTTER)
+    # random drop-out at most 6 % (times a per-beam log-normal) plus some grazing losses
+    assert 0.75 * n_ideal < n_noisy < n_ideal

@@ -180,9 +180,9 @@ class LidarConfig:
     beam_gain_std: float = 0.1
     intensity_noise: float = 0.25
     range_attenuation: tuple[float, float] = (0.12, 0.3)
-    zero_floor: tuple[float, float] = (0.03, 0.07)
+    zero_floor: tuple[float, float] = (0.04, 0.09)
     grazing_dropout: float = 0.3
-    far_range: tuple[float, float] = (70.0, 90.0)
+    far_range: tuple[float, float] = (60.0, 80.0)
     mixed_pixel_prob: tuple[float, float] = (0.05, 0.3)
     _elev: np.ndarray = field(init=False, repr=False, compare=False)
 
@@ -346,6 +346,17 @@ class LidarSimulator:
 
     A scene is anything with ``primitives() -> Primitives``, ``ground -> Ground`` and
     ``n_objects`` (see :class:`detector.synth.scenes.Scene`).
+
+    Notes
+    -----
+    Reflectance of a return at range r [m] with incidence cosine c on a surface of base
+    reflectance rho: ``rho * scale * gain[beam] * (0.7 + 0.3 c) * LogNormal(0, sigma)
+    - att * (r / 45)^4`` (a third of the loss for plates and lamps), read as 0 below a
+    per-scan floor, clipped to [0, 1] and rounded to 0.01 as KITTI stores it. A return
+    is dropped with probability ``rate[beam] + grazing * (1 - c)^8 + sigmoid((r -
+    r50) / 5)``, r50 scaled by ``sqrt(rho / 0.3)`` within [0.75, 1.3]. Ranges get
+    Gaussian noise plus a per-beam bias; mixed pixels at depth edges and ground
+    undulation follow :class:`LidarConfig` and :class:`Ground`.
 
     Examples
     --------
