@@ -10,9 +10,12 @@ from detector.synth.scenes import _EGO, SIZE_STATS, footprints_overlap
 
 CLASSES = ("Car", "Van", "Pedestrian", "Cyclist")
 # documented in detector/synth/scenes.py (300 urban scenes of another seed)
-DOC_SHARES = {"Car": 0.73, "Van": 0.08, "Pedestrian": 0.14, "Cyclist": 0.055}
-DOC_AXIS_SHARE = 0.91
-N_SCENES = 120
+DOC_SHARES = {"Car": 0.725, "Van": 0.082, "Pedestrian": 0.131, "Cyclist": 0.062}
+DOC_AXIS_SHARE = 0.916
+DOC_SCENES = 300
+N_SCENES = 200
+# the documented shares carry sampling error too: the SE of a difference of the two
+SE_FACTOR = np.sqrt(1 + N_SCENES / DOC_SCENES)
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +42,7 @@ def test_class_shares_match_documented_statistics(urban):
     for cls in CLASSES:
         hits = [np.sum(s.classes[in_range(s)] == cls) for s in urban]
         p, se = ratio_and_se(hits, totals)
-        assert abs(p - DOC_SHARES[cls]) < 3 * se + 0.005, (cls, p, se)
+        assert abs(p - DOC_SHARES[cls]) < 3 * SE_FACTOR * se + 0.001, (cls, p, se)
     # oversampled so that most frames hold pedestrians and cyclists
     with_ped = np.mean([np.any(s.classes == "Pedestrian") for s in urban])
     with_cyc = np.mean([np.any(s.classes == "Cyclist") for s in urban])
@@ -56,7 +59,7 @@ def test_headings_concentrate_on_the_axes_with_a_uniform_part(urban):
         totals.append(len(yaw))
         off += np.sum(dev > np.radians(20))
     p, se = ratio_and_se(hits, totals)
-    assert abs(p - DOC_AXIS_SHARE) < 3 * se + 0.005, (p, se)
+    assert abs(p - DOC_AXIS_SHARE) < 3 * SE_FACTOR * se + 0.001, (p, se)
     assert p > 0.44 + 3 * se  # far more than a uniform heading law gives
     assert off > 0.02 * sum(totals)  # the uniform part exists
 

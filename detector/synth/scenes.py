@@ -11,12 +11,12 @@ Pedestrian 0.84 x 0.66 x 1.76 (0.23, 0.14, 0.11), Cyclist 1.76 x 0.60 x 1.74 (0.
 1.6k (76 / 8 / 12 / 4 %). Here a vehicle slot is a van with probability 0.1, and
 pedestrians (Poisson, mean ``PED_RATE`` = 7 a scene) and cyclists (mean
 ``CYCLIST_RATE`` = 3) are oversampled so that nearly every frame holds some of each:
-over 300 seeded urban scenes, objects within 70 m were 73 % cars, 8 % vans, 14 %
-pedestrians and 5.5 % cyclists, about 47 a scene, with pedestrians in every frame and
-cyclists in 92 %.
+over 300 seeded urban scenes, objects within 70 m were 72.5 % cars, 8.2 % vans, 13.1 %
+pedestrians and 6.2 % cyclists, about 47 a scene, with pedestrians in every frame and
+cyclists in 93 %.
 Headings follow the streets: moving and parked cars along the road (0 or pi, a few
 degrees of spread), perpendicular parking rows and cross-street traffic near +-pi/2,
-and a uniform part (cars in yards and lots, pedestrians wandering): 91 % of headings
+and a uniform part (cars in yards and lots, pedestrians wandering): 91.6 % of headings
 lie within 10 degrees of 0, +-90 or 180 degrees (a uniform law would give 44 %).
 Urban scenes also hold unlabelled lorries (``TRUCK_RATE``), street furniture, trees,
 hedges and buildings as background.
