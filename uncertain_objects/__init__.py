@@ -12,7 +12,7 @@ from uncertain_objects.boxes import UncertainBox, UncertainBoxes
 from uncertain_objects.calibration import Calibrator, ClassCalibration, conformal_level
 from uncertain_objects.collision import CollisionChecker, collides, distance
 from uncertain_objects.coverage import coverage_level
-from uncertain_objects.hull import Hull, confidence_hull, confidence_hulls
+from uncertain_objects.hull import Hull, HullMethod, confidence_hull, confidence_hulls
 from uncertain_objects.matching import DEFAULT_RADIUS, MatchResult, match_boxes, match_detections
 from uncertain_objects.metrics import entropy, multiplicative_std, total_variance
 from uncertain_objects.prediction import predict
@@ -37,6 +37,7 @@ __all__ = [
     "CollisionChecker",
     "CollisionProbability",
     "Hull",
+    "HullMethod",
     "UncertainBox",
     "UncertainBoxes",
     "collides",
