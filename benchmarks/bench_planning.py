@@ -64,8 +64,8 @@ def scene(seed: int = 0):
     return hulls, np.array(egos), preds
 
 
-def with_checker(hulls, egos):
-    checker = CollisionChecker(hulls)
+def with_checker(hulls, egos, narrowphase="sat"):
+    checker = CollisionChecker(hulls, narrowphase=narrowphase)
     return checker.query_trajectories(egos).by_step
 
 
@@ -103,29 +103,35 @@ def planning_table() -> None:
     hulls, egos, preds = scene()
     n_vertices = np.mean([len(h.vertices) for step in hulls for h in step])
     t_build, checker = timed(CollisionChecker, hulls)
-    t0 = time.perf_counter()
-    checker.query_trajectories(egos)
-    t_query_first = time.perf_counter() - t0
     t_query, res = timed(checker.query_trajectories, egos)
     t_all, ref_checker = timed(with_checker, hulls, egos)
+    t_fcl, ref_fcl = timed(with_checker, hulls, egos, "fcl")
+    fcl_checker = CollisionChecker(hulls, narrowphase="fcl")
+    fcl_checker.query_trajectories(egos)
+    t_fcl_again, _ = timed(fcl_checker.query_trajectories, egos)
     t_loop, ref_loop = timed(with_shapely_loop, hulls, egos, repeat=3)
     t_tree, ref_tree = timed(with_strtree, hulls, egos)
-    if not (np.array_equal(ref_checker, ref_loop) and np.array_equal(ref_checker, ref_tree)):
-        raise SystemExit("the three methods disagree")
+    for other in (ref_fcl, ref_loop, ref_tree):
+        if not np.array_equal(ref_checker, other):
+            raise SystemExit("the methods disagree")
+    pairs = len(checker._broadphase.candidate_pairs(checker._ego_broadphase(
+        egos.reshape(-1, 4, 2), np.tile(np.arange(N_STEPS), len(egos)), "egos")[0]))
     print(f"planning step: {N_OBJECTS} objects x {N_STEPS} steps (joint 95% hulls, "
           f"{n_vertices:.0f} vertices on average) vs {egos.shape[0]} ego trajectories; "
-          f"{int(ref_checker.sum())} of {ref_checker.size} (trajectory, step) pairs blocked")
+          f"{pairs} broadphase candidate pairs; {int(ref_checker.sum())} of "
+          f"{ref_checker.size} (trajectory, step) pairs blocked")
     rows = [
-        ("CollisionChecker: build + query", t_all),
+        ("CollisionChecker (narrowphase sat): build + query", t_all),
         ("  build only (broadphase proxies)", t_build),
-        ("  first query (builds met prisms)", t_query_first),
-        ("  later query (prisms cached, ego boxes moved)", t_query),
+        ("  query again (ego boxes moved, not rebuilt)", t_query),
+        ("CollisionChecker (narrowphase fcl): build + query", t_fcl),
+        ("  query again (prisms cached)", t_fcl_again),
         ("shapely per-pair loop", t_loop),
         ("shapely STRtree per step", t_tree),
     ]
-    print(f"{'method':48s} {'ms':>9s} {'x checker':>10s}")
+    print(f"{'method':52s} {'ms':>9s} {'x checker':>10s}")
     for name, t in rows:
-        print(f"{name:48s} {t * 1e3:9.2f} {t / t_all:10.2f}")
+        print(f"{name:52s} {t * 1e3:9.2f} {t / t_all:10.2f}")
     t_risk, risk = timed(risk_bound, egos[4], preds, repeat=3)
     print(f"risk_bound of one trajectory (25 steps x 30 objects, swept): {t_risk * 1e3:.1f} ms, "
           f"bound {risk:.3g}")

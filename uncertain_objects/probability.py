@@ -37,7 +37,7 @@ P_MIN = 1e-6
 #: Largest level tried: an ego missing even this hull gets the bound 1 - P_MAX.
 P_MAX = 1.0 - 1e-12
 #: Levels evaluated per pair in each round of the bound's search.
-LEVELS_PER_ROUND = 24
+LEVELS_PER_ROUND = 8
 # Samples per chunk in collision_probability (bounds memory at ~50 MB).
 _CHUNK = 50_000
 
