@@ -91,7 +91,7 @@ def test_occlusion_truncation_and_boxes_behave_like_kitti(dataset):
         fov = in_camera_fov(boxes, calib)
         for o, f, b in zip(labels, fov, boxes):
             occ.append(o.occluded)
-            assert np.hypot(b[0], b[1]) <= 70.0 + 1e-6
+            assert np.hypot(b[0], b[1]) <= 75.0 + 1e-6
             if b[0] < -5:
                 behind += 1
                 assert o.truncated == pytest.approx(1.0)

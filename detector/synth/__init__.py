@@ -18,11 +18,12 @@ Modules: :mod:`~detector.synth.shapes` (objects and clutter as primitives),
 :mod:`~detector.synth.writer` (the dataset), :mod:`~detector.synth.cli`
 (``uncertain-objects synth``).
 
-Labelling decisions: every object within 70 m of the sensor is labelled, all around
-(behind the camera too, with truncation 1 and an empty 2-D box); objects that no return
-lands on are kept with occlusion level 3 (KITTI's "unknown"), so the benchmark ignores
-them instead of counting misses. Pedestrians and cyclists are oversampled relative to
-KITTI so most frames hold some (see :mod:`~detector.synth.scenes`).
+Labelling decisions: every object within 75 m of the sensor (all that are placed) is
+labelled, all around (behind the camera too, with truncation 1 and an empty 2-D box);
+objects that no return lands on are kept with occlusion level 3 (KITTI's "unknown"),
+so the benchmark ignores them instead of counting misses. Pedestrians and cyclists are
+oversampled relative to KITTI so most frames hold some (see
+:mod:`~detector.synth.scenes`).
 
 Examples
 --------

@@ -16,8 +16,10 @@ from __future__ import annotations
 
 import numpy as np
 
-LABEL_RANGE = 70.0
-"""Objects whose centre lies within this horizontal distance are labelled [m]."""
+LABEL_RANGE = 75.0
+"""Objects whose centre lies within this horizontal distance are labelled [m]. It equals
+the scenes' spawn range, so no object in a scan goes unlabelled (the 360-degree grid's
+corners reach 72.4 m)."""
 OCCLUSION_THRESHOLDS = (0.15, 0.5)
 
 
