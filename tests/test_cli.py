@@ -10,7 +10,8 @@ import pytest
 
 from uncertain_objects import cli
 
-EXPECTED = {"hull-demo", "synth", "gridmap", "evaluate-ap", "train", "detect", "sim"}
+EXPECTED = {"hull-demo", "synth", "gridmap", "evaluate-ap", "train", "detect", "sim", "calibrate",
+            "evaluate"}
 
 
 def test_every_registered_command_loads():
