@@ -20,9 +20,15 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from detector.kitti import read_velodyne  # noqa: E402
+from detector.kitti import (  # noqa: E402
+    objects_to_velo_boxes,
+    points_in_boxes,
+    read_calib,
+    read_labels,
+    read_velodyne,
+)
 from detector.synth.lidar import LidarConfig, LidarSimulator  # noqa: E402
-from detector.synth.scenes import random_scene  # noqa: E402
+from detector.synth.scenes import Scene, random_scene  # noqa: E402
 from detector.synth.writer import frame_rng, write_frame  # noqa: E402
 
 FIXTURES = Path(__file__).resolve().parents[1] / "tests" / "data" / "kitti" / "training"
@@ -105,6 +111,34 @@ def main() -> None:
     print(f"{'statistic':24s}" + "".join(f"{k:>{w}s}" for k in cols))
     for k in keys:
         print(f"{k:24s}" + "".join(f"{str(c[k]):>{w}s}" for c in cols.values()))
+    object_points()
+
+
+def object_points() -> None:
+    """Points on each unoccluded real fixture object against the same box scanned alone
+    by the simulator (default sensor, mean over 5 seeds: shapes, paint, sensor draws)."""
+    print()
+    print(f"{'frame':7s} {'class':11s} {'range [m]':>9s} {'real pts':>9s} {'synth pts':>10s}"
+          f" {'ratio':>6s}")
+    sim = LidarSimulator(LidarConfig())
+    for f in sorted((FIXTURES / "label_2").glob("*.txt")):
+        calib = read_calib(FIXTURES / "calib" / f.name)
+        objs = [o for o in read_labels(f) if o.type in ("Car", "Van", "Pedestrian", "Cyclist")
+                and o.occluded == 0]
+        if not objs:
+            continue
+        boxes = objects_to_velo_boxes(objs, calib)
+        pts = read_velodyne(FIXTURES / "velodyne" / f"{f.stem}.bin")
+        real = points_in_boxes(pts, boxes).sum(axis=1)
+        for k, o in enumerate(objs):
+            counts = []
+            for seed in range(5):
+                scene = Scene.from_boxes(boxes[k:k + 1], [o.type], rng=seed)
+                res = sim.cast(scene, np.random.default_rng(seed))
+                counts.append(res.n_points[0])
+            syn = float(np.mean(counts))
+            print(f"{f.stem:7s} {o.type:11s} {np.hypot(*boxes[k, :2]):9.1f} {real[k]:9d} "
+                  f"{syn:10.1f} {syn / max(real[k], 1):6.2f}")
 
 
 if __name__ == "__main__":

@@ -256,3 +256,20 @@ def test_dropouts_remove_a_few_returns():
     n_noisy = np.sum(noisy.owner == CLUTTER)
     # random drop-out at most 6 % (times a per-beam log-normal) plus some grazing losses
     assert 0.75 * n_ideal < n_noisy < n_ideal
+
+
+def test_points_on_the_real_pedestrian_match_the_simulated_one():
+    """The unoccluded pedestrian of fixture 000000 (8.9 m, 377 returns inside its label
+    box) against the same box scanned by the simulator: within a factor 1.5."""
+    from detector.kitti import objects_to_velo_boxes, points_in_boxes, read_calib, read_labels
+
+    root = FIXTURES.parent
+    objs = [o for o in read_labels(root / "label_2" / "000000.txt") if o.type == "Pedestrian"]
+    box = objects_to_velo_boxes(objs, read_calib(root / "calib" / "000000.txt"))
+    real = points_in_boxes(np.fromfile(FIXTURES / "000000.bin", dtype="<f4").reshape(-1, 4),
+                           box).sum()
+    assert real == 377
+    sim = LidarSimulator(LidarConfig())
+    counts = [sim.cast(Scene.from_boxes(box, ["Pedestrian"], rng=s),
+                       np.random.default_rng(s)).n_points[0] for s in range(5)]
+    assert real / 1.5 < np.mean(counts) < real * 1.5
