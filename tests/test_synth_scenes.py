@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from detector.synth import Scene, random_scene
-from detector.synth.scenes import _EGO, SIZE_STATS, footprints_overlap
+from detector.synth.layout import _EGO, SIZE_STATS, footprints_overlap
 
 CLASSES = ("Car", "Van", "Pedestrian", "Cyclist")
 # documented in detector/synth/scenes.py (300 urban scenes of another seed)

@@ -33,26 +33,27 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from detector.synth import shapes
-from detector.synth.lidar import Ground
+from detector.synth.ground import Ground
+from detector.synth.layout import (
+    SIZE_STATS,
+    SPAWN_RANGE,
+    Layout,
+    footprints_overlap,
+    sample_sizes,
+)
+from detector.synth.roadside import _furniture, _roadside, _termini, _treeline
 from detector.synth.shapes import CLASSES, N_SHAPE_PARAMS, Primitives
 
-PROFILES = ("urban", "highway")
-SPAWN_RANGE = 75.0
-"""Objects are placed within this horizontal distance of the sensor [m]."""
+__all__ = ["Scene", "random_scene", "urban_scene", "highway_scene", "PROFILES",
+           "SPAWN_RANGE", "SIZE_STATS", "footprints_overlap", "sample_sizes", "finish"]
 
-SIZE_STATS = {  # class: (mean l, w, h), (std l, w, h), (min l, w, h), (max l, w, h)
-    "Car": ((3.88, 1.63, 1.53), (0.43, 0.10, 0.14), (2.8, 1.35, 1.2), (5.2, 2.0, 2.0)),
-    "Van": ((5.08, 1.90, 2.21), (0.46, 0.14, 0.32), (4.0, 1.6, 1.7), (6.2, 2.3, 2.9)),
-    "Pedestrian": ((0.84, 0.66, 1.76), (0.23, 0.14, 0.11), (0.45, 0.4, 1.2), (1.3, 1.0, 2.0)),
-    "Cyclist": ((1.76, 0.60, 1.74), (0.18, 0.12, 0.09), (1.4, 0.45, 1.45), (2.1, 0.9, 2.0)),
-}
+PROFILES = ("urban", "highway")
 PED_RATE = 7.0
 """Mean pedestrians placed in an urban scene (Poisson; some fail to find room)."""
 CYCLIST_RATE = 3.0
 """Mean cyclists placed in an urban scene (Poisson)."""
 TRUCK_RATE = 0.6
 """Mean unlabelled lorries in an urban scene (Poisson): clutter, not a detection class."""
-_EGO = np.array([-0.9, 0.0, 0.0, 5.2, 2.2, 2.0, 0.0])  # sensor's own vehicle footprint
 
 
 @dataclass(frozen=True, eq=False)
@@ -146,110 +147,31 @@ def _reflectance(rng, classes) -> np.ndarray:
     return np.where(vehicle, paint, cloth)
 
 
-def sample_sizes(rng, classes) -> np.ndarray:
-    """(N, 3) ``[l, w, h]`` [m] drawn from KITTI-like normal laws, clipped."""
-    out = np.empty((len(classes), 3))
-    for i, c in enumerate(classes):
-        mean, std, lo, hi = (np.array(v) for v in SIZE_STATS[c])
-        out[i] = np.clip(rng.normal(mean, std), lo, hi)
-    return out
-
-
-def _corners(b: np.ndarray, margin: float = 0.0) -> np.ndarray:
-    l, w = b[:, 3] / 2 + margin, b[:, 4] / 2 + margin
-    c, s = np.cos(b[:, 6])[:, None], np.sin(b[:, 6])[:, None]
-    sl = np.array([1, -1, -1, 1])[None] * l[:, None]
-    sw = np.array([1, 1, -1, -1])[None] * w[:, None]
-    return np.stack([b[:, :1] + c * sl - s * sw, b[:, 1:2] + s * sl + c * sw], axis=-1)
-
-
-def footprints_overlap(box, boxes, margin: float = 0.0) -> np.ndarray:
-    """(M,) bool: the footprint of ``box`` (7,) grown by ``margin`` meets each of
-    ``boxes`` (M, 7) (separating-axis test on rectangles)."""
-    boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 7)
-    if not len(boxes):
-        return np.zeros(0, bool)
-    a = _corners(np.asarray(box, dtype=np.float64)[None], margin)[0]  # (4, 2)
-    bc = _corners(boxes)  # (M, 4, 2)
-    yaws = np.c_[np.full(len(boxes), box[6]), np.full(len(boxes), box[6] + np.pi / 2),
-                 boxes[:, 6], boxes[:, 6] + np.pi / 2]  # (M, 4)
-    ax = np.stack([np.cos(yaws), np.sin(yaws)], axis=-1)  # (M, 4, 2)
-    pa = np.einsum("kd,mad->mak", a, ax)  # (M, axes, 4 corners)
-    pb = np.einsum("mkd,mad->mak", bc, ax)
-    sep = (pa.max(-1) < pb.min(-1)) | (pb.max(-1) < pa.min(-1))
-    return ~sep.any(axis=1)
-
-
-class _Layout:
-    """Places objects in the road frame without overlap, then maps them to the sensor
-    frame (road turned by ``yaw``, ground height added)."""
-
-    def __init__(self, rng, yaw: float):
-        self.rng = rng
-        self.yaw = yaw
-        self.boxes: list[np.ndarray] = []
-        self.classes: list[str] = []
-        self._obs = np.zeros((256, 7))
-        self._obs[0] = _EGO
-        self._n_obs = 1
-        self.clutter: list[Primitives] = []
-
-    def _block(self, boxes: np.ndarray) -> None:
-        n = self._n_obs + len(boxes)
-        if n > len(self._obs):
-            self._obs = np.concatenate([self._obs, np.zeros((max(n, 2 * len(self._obs)), 7))])
-        self._obs[self._n_obs:n] = boxes
-        self._n_obs = n
-
-    def fits(self, b: np.ndarray, margin: float) -> bool:
-        """Whether footprint ``b`` (7,) is clear of everything placed so far."""
-        if np.hypot(b[0], b[1]) > SPAWN_RANGE:
-            return False
-        obs = self._obs[:self._n_obs]
-        reach = np.hypot(b[3], b[4]) / 2 + np.hypot(obs[:, 3], obs[:, 4]) / 2 + margin
-        near = np.hypot(obs[:, 0] - b[0], obs[:, 1] - b[1]) <= reach
-        return not (near.any() and footprints_overlap(b, obs[near], margin).any())
-
-    def try_add(self, cls: str, x: float, y: float, heading: float, margin: float = 0.25,
-                size=None) -> bool:
-        l, w, h = sample_sizes(self.rng, [cls])[0] if size is None else size
-        b = np.array([x, y, 0.0, l, w, h, heading])
-        if not self.fits(b, margin):
-            return False
-        self.boxes.append(b)
-        self.classes.append(cls)
-        self._block(b[None])
-        return True
-
-    def add_clutter(self, prims: Primitives, block: bool = True) -> None:
-        self.clutter.append(prims)
-        if block:
-            g = prims.geom
-            self._block(np.c_[g[:, :3], 2 * g[:, 3:6], g[:, 6]])
-
-    def scene(self, ground: Ground, profile: str) -> Scene:
-        rng = self.rng
-        c, s = np.cos(self.yaw), np.sin(self.yaw)
-        b = np.array(self.boxes).reshape(-1, 7)
-        x = c * b[:, 0] - s * b[:, 1]
-        y = s * b[:, 0] + c * b[:, 1]
-        z = ground.height(x, y) + b[:, 5] / 2
-        yaw = np.mod(b[:, 6] + self.yaw + np.pi, 2 * np.pi) - np.pi
-        boxes = np.c_[x, y, z, b[:, 3:6], yaw]
-        clutter = Primitives.concat(self.clutter)
-        g = clutter.geom.copy()
-        gx = c * g[:, 0] - s * g[:, 1]
-        gy = s * g[:, 0] + c * g[:, 1]
-        g[:, 0], g[:, 1] = gx, gy
-        g[:, 2] += ground.height(gx, gy)
-        g[:, 6] += self.yaw
-        clutter = Primitives(clutter.kind, g, clutter.owner, clutter.material,
-                             clutter.reflectance, clutter.transmit)
-        classes = np.array(self.classes, dtype=object)
-        return Scene(boxes=boxes, classes=classes,
-                     shape_params=rng.random((len(b), N_SHAPE_PARAMS)),
-                     reflectance=_reflectance(rng, classes), clutter=clutter,
-                     ground=ground, profile=profile)
+def finish(lay: Layout, ground: Ground, profile: str) -> Scene:
+    """The scene of a layout: its road frame turned by ``lay.yaw`` into the sensor frame,
+    everything raised onto the ground surface, shapes and paint drawn."""
+    rng = lay.rng
+    c, s = np.cos(lay.yaw), np.sin(lay.yaw)
+    b = np.array(lay.boxes).reshape(-1, 7)
+    x = c * b[:, 0] - s * b[:, 1]
+    y = s * b[:, 0] + c * b[:, 1]
+    z = ground.height(x, y) + b[:, 5] / 2
+    yaw = np.mod(b[:, 6] + lay.yaw + np.pi, 2 * np.pi) - np.pi
+    boxes = np.c_[x, y, z, b[:, 3:6], yaw]
+    clutter = Primitives.concat(lay.clutter)
+    g = clutter.geom.copy()
+    gx = c * g[:, 0] - s * g[:, 1]
+    gy = s * g[:, 0] + c * g[:, 1]
+    g[:, 0], g[:, 1] = gx, gy
+    g[:, 2] += ground.height(gx, gy)
+    g[:, 6] += lay.yaw
+    clutter = Primitives(clutter.kind, g, clutter.owner, clutter.material,
+                         clutter.reflectance, clutter.transmit)
+    classes = np.array(lay.classes, dtype=object)
+    return Scene(boxes=boxes, classes=classes,
+                 shape_params=rng.random((len(b), N_SHAPE_PARAMS)),
+                 reflectance=_reflectance(rng, classes), clutter=clutter,
+                 ground=ground, profile=profile)
 
 
 def _heading(rng, along: float, p_across: float = 0.2, p_uniform: float = 0.2,
@@ -265,7 +187,7 @@ def _vehicle(rng, p_van: float = 0.1) -> str:
     return "Van" if rng.random() < p_van else "Car"
 
 
-def _row(lay: _Layout, x0, x1, y, heading, gap, skip, lateral_std=0.15, p_van=0.1,
+def _row(lay: Layout, x0, x1, y, heading, gap, skip, lateral_std=0.15, p_van=0.1,
          spread_deg=2.0, across=False):
     """Vehicles along x from x0 to x1 at lateral y: each slot's gap drawn from ``gap``."""
     rng = lay.rng
@@ -281,133 +203,6 @@ def _row(lay: _Layout, x0, x1, y, heading, gap, skip, lateral_std=0.15, p_van=0.
         x += along / 2 + rng.uniform(*gap)
 
 
-def _free(gaps, x_lo, x_hi) -> bool:
-    return all(x_hi < g0 or x_lo > g1 for g0, g1 in gaps)
-
-
-def _treeline(lay: _Layout, y_near: float, side: float, x0: float, x1: float,
-              depth=(2.0, 20.0)):
-    """Vegetation from lateral ``y_near`` outwards: porous tree crowns on trunks, bushes
-    and long hedges, dense enough to read as a continuous green verge."""
-    rng = lay.rng
-    x = x0
-    while x < x1:
-        y = y_near + side * rng.uniform(*depth)
-        u = rng.random()
-        if u < 0.55:
-            lay.add_clutter(shapes.tree(x, y, -0.1, rng.uniform(1.0, 4.0), rng.uniform(1.5, 4.5),
-                                        rng.uniform(3.0, 9.0),
-                                        trunk_radius=rng.uniform(0.1, 0.35),
-                                        refl_crown=rng.uniform(0.05, 0.35)), block=False)
-        elif u < 0.8:
-            lay.add_clutter(shapes.bush(x, y, -0.2, rng.uniform(1.0, 3.0), rng.uniform(1.0, 3.0),
-                                        rng.uniform(1.0, 3.5), refl=rng.uniform(0.05, 0.35)),
-                            block=False)
-        else:  # a hedge along the road
-            length = rng.uniform(4.0, 12.0)
-            lay.add_clutter(shapes.bush(x + length / 2, y_near + side * rng.uniform(0.3, 3.0),
-                                        -0.2, length / 2, rng.uniform(0.5, 1.5),
-                                        rng.uniform(1.0, 2.5), refl=rng.uniform(0.05, 0.35)),
-                            block=False)
-        x += rng.uniform(1.0, 4.0)
-
-
-def _furniture(lay: _Layout, y_edge: float, side: float, gaps=()):
-    """Street furniture along a pavement: bins, bollards, signs, benches, cabinets.
-    Unlabelled, so they teach the detector what is not a pedestrian."""
-    rng = lay.rng
-    x = -SPAWN_RANGE + rng.uniform(0, 8)
-    while x < SPAWN_RANGE:
-        y = y_edge + side * rng.uniform(0.3, 1.2)
-        if _free(gaps, x - 1, x + 1):
-            k = rng.integers(0, 6)
-            yaw = rng.normal(0, 0.1)
-            if k == 0:    # bin
-                lay.add_clutter(shapes._clutter(shapes.CYLINDER, [x, y, 0.5, 0.3, 0.3, 0.5, 0],
-                                                shapes.METAL, rng.uniform(0.05, 0.4)))
-            elif k == 1:  # bollards
-                for dx in (0.0, 1.5, 3.0):
-                    lay.add_clutter(shapes.pole(x + dx, y, -0.1, rng.uniform(0.7, 1.1),
-                                                radius=0.08, refl=rng.uniform(0.2, 0.6)))
-            elif k == 2:  # sign on a post: retroreflective plate
-                hgt = rng.uniform(2.0, 3.0)
-                lay.add_clutter(shapes.pole(x, y, -0.1, hgt, radius=0.04))
-                lay.add_clutter(shapes._clutter(shapes.BOX, [x, y, hgt - 0.3, 0.02, 0.35, 0.3,
-                                                             yaw], shapes.PLATE,
-                                                rng.uniform(0.7, 1.0)), block=False)
-            elif k == 3:  # bench
-                lay.add_clutter(shapes._clutter(shapes.BOX, [x, y, 0.4, 0.9, 0.3, 0.4, yaw],
-                                                shapes.WOOD, rng.uniform(0.1, 0.4)))
-            elif k == 4:  # utility cabinet
-                lay.add_clutter(shapes._clutter(shapes.BOX, [x, y, 0.65, 0.5, 0.25, 0.65, yaw],
-                                                shapes.METAL, rng.uniform(0.15, 0.5)))
-            else:         # hydrant / post box
-                lay.add_clutter(shapes._clutter(shapes.CYLINDER, [x, y, 0.4, 0.15, 0.15, 0.4,
-                                                                  0], shapes.PAINT,
-                                                rng.uniform(0.1, 0.6)))
-        x += rng.uniform(3, 15)
-
-
-def _roadside(lay: _Layout, y_edge: float, side: float, buildings: bool, gaps=()):
-    """Buildings, walls, hedges and trees beyond a kerb at lateral ``y_edge``, with
-    trees and poles along it; ``side`` is +1 (left) or -1 (right); ``gaps`` are
-    (x_lo, x_hi) ranges left open."""
-    rng = lay.rng
-    x = -SPAWN_RANGE - 30
-    setback = rng.uniform(0.0, 3.0)
-    while x < SPAWN_RANGE + 30:
-        seg = rng.uniform(8, 35)
-        if _free(gaps, x, x + seg):
-            if buildings and rng.random() < 0.85:
-                depth = rng.uniform(6, 15)
-                y0 = y_edge + side * (setback + rng.uniform(0, 1.5) + depth / 2)
-                height = rng.uniform(4, 20)
-                lay.add_clutter(shapes.wall(x, y0, x + seg, y0, -0.3, height + 0.3,
-                                            thickness=depth, refl=rng.uniform(0.12, 0.45),
-                                            segment=10.0))
-            else:
-                if rng.random() < 0.5:
-                    y0 = y_edge + side * (setback * 0.5 + 0.2)
-                    lay.add_clutter(shapes.wall(x, y0, x + seg, y0, -0.3,
-                                                rng.uniform(1.0, 2.5), thickness=0.2,
-                                                refl=rng.uniform(0.1, 0.4)))
-                _treeline(lay, y_edge + side * (setback + 0.5), side, x, x + seg)
-        x += seg + rng.uniform(0, 6)
-    # trees and lamp posts along the kerb
-    x = -SPAWN_RANGE + rng.uniform(0, 10)
-    while x < SPAWN_RANGE:
-        y0 = y_edge + side * rng.uniform(0.4, 1.0)
-        if _free(gaps, x - 1, x + 1):
-            if rng.random() < 0.5:
-                lay.add_clutter(shapes.tree(x, y0, -0.1, rng.uniform(1.8, 3.5),
-                                            rng.uniform(1.0, 3.0), rng.uniform(1.5, 5.0),
-                                            trunk_radius=rng.uniform(0.1, 0.25),
-                                            refl_crown=rng.uniform(0.05, 0.3)))
-            else:
-                lay.add_clutter(shapes.pole(x, y0, -0.1, rng.uniform(2.5, 8.0),
-                                            radius=rng.uniform(0.05, 0.15),
-                                            refl=rng.uniform(0.2, 0.6)))
-        x += rng.uniform(6, 25)
-
-
-def _termini(lay: _Layout, y_lo: float, y_hi: float, p: float):
-    """Buildings or trees closing the view along the road beyond the spawn range."""
-    rng = lay.rng
-    for sx in (-1.0, 1.0):
-        if rng.random() < p:
-            x = sx * rng.uniform(SPAWN_RANGE + 5, 110)
-            if rng.random() < 0.5:
-                lay.add_clutter(shapes.wall(x, y_lo - 10, x, y_hi + 10, -0.3,
-                                            rng.uniform(5, 20), thickness=rng.uniform(5, 15),
-                                            refl=rng.uniform(0.15, 0.45), segment=12.0),
-                                block=False)
-            else:
-                for y in np.arange(y_lo - 10, y_hi + 10, rng.uniform(3, 6)):
-                    lay.add_clutter(shapes.tree(x + rng.normal(0, 3), y, -0.1,
-                                                rng.uniform(1, 3), rng.uniform(2, 4.5),
-                                                rng.uniform(4, 10)), block=False)
-
-
 def urban_scene(rng) -> Scene:
     """A city street (see the module notes for the statistics)."""
     lane_w = rng.uniform(3.0, 3.6)
@@ -415,7 +210,7 @@ def urban_scene(rng) -> Scene:
     n_same = max(1, n_lanes // 2)
     ego_lane = int(rng.integers(0, n_same))
     centres = (np.arange(n_lanes) - ego_lane) * lane_w
-    lay = _Layout(rng, yaw=np.radians(rng.normal(0, 2.0)))
+    lay = Layout(rng, yaw=np.radians(rng.normal(0, 2.0)))
     y_lo, y_hi = centres[0] - lane_w / 2, centres[-1] + lane_w / 2
     cross = None
     if rng.random() < 0.35:
@@ -513,7 +308,7 @@ def urban_scene(rng) -> Scene:
     if n_lanes > 1:
         markings.append((centres[n_same - 1] + lane_w / 2, False))
     ground = _ground(rng, (y_lo + y_hi) / 2, (y_hi - y_lo) / 2, lay.yaw, markings)
-    return lay.scene(ground, "urban")
+    return finish(lay, ground, "urban")
 
 
 def _ground(rng, offset, half_width, yaw, markings) -> Ground:
@@ -543,7 +338,7 @@ def highway_scene(rng) -> Scene:
     same = (np.arange(n) - ego_lane) * lane_w
     median = rng.uniform(1.5, 4.0)
     oppo = same[-1] + lane_w / 2 + median + lane_w / 2 + np.arange(n) * lane_w
-    lay = _Layout(rng, yaw=np.radians(rng.normal(0, 1.5)))
+    lay = Layout(rng, yaw=np.radians(rng.normal(0, 1.5)))
     y_med = same[-1] + lane_w / 2 + median / 2
     if rng.random() < 0.5:
         lay.add_clutter(shapes.wall(-SPAWN_RANGE - 5, y_med, SPAWN_RANGE + 5, y_med, -0.2,
@@ -578,7 +373,7 @@ def highway_scene(rng) -> Scene:
     markings += [(same[0] - lane_w / 2, False), (same[-1] + lane_w / 2, False),
                  (oppo[0] - lane_w / 2, False), (oppo[-1] + lane_w / 2, False)]
     ground = _ground(rng, (y_lo + y_hi) / 2, (y_hi - y_lo) / 2, lay.yaw, markings)
-    return lay.scene(ground, "highway")
+    return finish(lay, ground, "highway")
 
 
 def random_scene(rng, profile: str = "urban") -> Scene:
