@@ -52,7 +52,9 @@ class InferenceSettings:
     score_threshold : lowest score kept; nms_iou : rotated-NMS IoU per pass;
     match_iou : IoU that joins detections of different passes; min_pass_fraction :
     share of the T passes a matched object must appear in; cls_samples : noise samples
-    for the Aleatoric Cls. configurations; max_detections : per frame.
+    for the Aleatoric Cls. configurations; max_detections : per frame;
+    mc_prune_score : in ``batched_head`` and ``anchorwise``, proposals whose foreground
+    score in a pass without head dropout is below this skip the T passes (0: none skip).
     """
 
     score_threshold: float = 0.05
@@ -61,6 +63,7 @@ class InferenceSettings:
     min_pass_fraction: float = 0.5
     cls_samples: int = 16
     max_detections: int = 100
+    mc_prune_score: float = 0.01
 
 
 @dataclass
@@ -385,6 +388,14 @@ def _batched(model: TwoStageDetector, grid: torch.Tensor, geo: GridGeometry, T: 
     rpn = model.rpn(feats)
     rois = model.propose(rpn, anchors, model.num_rois, model.pre_nms)[0][0]
     pooled = model.pool_rois(feats, [rois], geo)
+    if st.mc_prune_score > 0 and rois.shape[0]:
+        # proposals that a pass without dropout scores as clear background skip the
+        # T passes: their MC mean score would not reach the score threshold
+        set_mc_dropout(model.head, False)
+        probs = _class_probs(model.head(pooled), st.cls_samples)
+        set_mc_dropout(model.head, True)
+        keep = torch.nonzero(probs[:, :3].max(1).values >= st.mc_prune_score).flatten()
+        rois, pooled = rois[keep], pooled[keep]
     r = pooled.shape[0]
     if "roi_conv" in sites:
         flat = model.head.features(pooled.repeat(T, 1, 1, 1)).view(T, r, -1)

@@ -45,7 +45,9 @@ class TrainSettings:
     val_every : steps between validations; val_frames : val frames used (0 = all).
     patience : validations without improvement before stopping.
     checkpoint_every : seconds between checkpoints.
-    max_minutes : stop (checkpointed, resumable) after this wall time (0 = no limit).
+    max_minutes : training-time budget over all resumes [min] (0 = no limit): the run
+        stops (checkpointed) when it is spent, and the cosine schedule follows whichever
+        of steps or time is further along, so the rate reaches lr_min in budget.
     init : checkpoint to start from (fine-tuning from the baseline).
     """
 
@@ -178,8 +180,11 @@ def _load_init(model: TwoStageDetector, path) -> list[str]:
     return sorted(set(own) - set(fit))
 
 
-def _lr_at(step: int, total: int, st: TrainSettings) -> float:
-    f = min(step / max(total, 1), 1.0)
+def _lr_at(step: int, total: int, st: TrainSettings, seconds: float = 0.0) -> float:
+    f = step / max(total, 1)
+    if st.max_minutes:
+        f = max(f, seconds / (60.0 * st.max_minutes))
+    f = min(f, 1.0)
     return st.lr_min + 0.5 * (st.lr - st.lr_min) * (1 + math.cos(math.pi * f))
 
 
@@ -237,7 +242,7 @@ def train(st: TrainSettings, resume: bool = False) -> dict:
     opt = torch.optim.Adam(model.parameters(), lr=st.lr)
     steps_per_epoch = math.ceil(len(train_ds) / st.batch_size)
     total = steps_per_epoch * st.epochs
-    state = {"step": 0, "best": -1.0, "bad": 0, "log": [], "stopped": None}
+    state = {"step": 0, "best": -1.0, "bad": 0, "log": [], "stopped": None, "seconds": 0.0}
     last = out / "last.pt"
     if resume and last.is_file():
         ck = read_checkpoint(last)
@@ -255,6 +260,7 @@ def train(st: TrainSettings, resume: bool = False) -> dict:
     state["settings"] = asdict(st)
 
     def checkpoint(path=last):
+        state["seconds"] = seconds()
         save_checkpoint(path, model, spec.to_dict(),
                         {"optimizer": opt.state_dict(), "torch_rng": torch.get_rng_state(),
                          "state": state})
@@ -262,6 +268,10 @@ def train(st: TrainSettings, resume: bool = False) -> dict:
 
     model.train()
     t_start = time.time()
+    seconds0 = state.get("seconds", 0.0)
+
+    def seconds() -> float:
+        return seconds0 + time.time() - t_start
     t_ckpt = t_start
     gen = torch.Generator().manual_seed(st.seed)
     bar = tqdm(total=total, initial=state["step"], disable=not st.progress, mininterval=10,
@@ -275,7 +285,7 @@ def train(st: TrainSettings, resume: bool = False) -> dict:
         idx = order[pos * st.batch_size:(pos + 1) * st.batch_size]
         rngs = [np.random.default_rng([st.seed, epoch, int(i)]) for i in idx]
         batch = _batch(train_ds, idx, spec, st, rngs, device)
-        lr = _lr_at(step, total, st)
+        lr = _lr_at(step, total, st, seconds())
         for g in opt.param_groups:
             g["lr"] = lr
         terms = compute_losses(model, batch, generator=gen)
@@ -289,14 +299,14 @@ def train(st: TrainSettings, resume: bool = False) -> dict:
         if state["step"] % st.log_every == 0:
             rec = {k: float(np.mean([r[k] for r in run_loss])) for k in run_loss[0]}
             rec.update(kind="train", step=state["step"], epoch=epoch, lr=lr,
-                       elapsed=time.time() - t_start)
+                       elapsed=seconds())
             state["log"].append(rec)
             bar.set_postfix(loss=f"{rec['loss']:.3f}")
             run_loss = []
         if state["step"] % st.val_every == 0 or state["step"] == total:
             if len(val_ds):
                 metrics = validate(model, val_ds, spec, st.val_frames)
-                metrics.update(kind="val", step=state["step"], elapsed=time.time() - t_start)
+                metrics.update(kind="val", step=state["step"], elapsed=seconds())
                 state["log"].append(metrics)
                 tqdm.write(f"step {state['step']}: validation {json.dumps(metrics)}")
                 if metrics["mAP"] > state["best"]:
@@ -312,7 +322,7 @@ def train(st: TrainSettings, resume: bool = False) -> dict:
         elif time.time() - t_ckpt > st.checkpoint_every:
             checkpoint()
             t_ckpt = time.time()
-        if st.max_minutes and time.time() - t_start > 60 * st.max_minutes:
+        if st.max_minutes and seconds() > 60 * st.max_minutes:
             stop = "time limit"
     bar.close()
     state["stopped"] = stop or "finished"

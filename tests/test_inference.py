@@ -23,7 +23,7 @@ from detector.model import GridGeometry, TwoStageDetector
 
 torch.set_num_threads(1)
 GEO = GridGeometry(0.0, -5.12, 0.16)
-ALL = InferenceSettings(score_threshold=0.0, min_pass_fraction=0.0)
+ALL = InferenceSettings(score_threshold=0.0, min_pass_fraction=0.0, mc_prune_score=0.0)
 SPEC = GridSpec(x_range=(0.0, 10.24), y_range=(-5.12, 5.12))
 
 
@@ -104,6 +104,15 @@ def test_dropout_schemes_give_epistemic_covariance(key, mode):
     assert np.any(np.diagonal(det.cov_epistemic, 0, 1, 2) > 0)
     eig = np.linalg.eigvalsh(det.cov)
     assert eig.min() > -1e-9
+
+
+@pytest.mark.parametrize("mode", ["batched_head", "anchorwise"])
+def test_mc_pruning_drops_background_proposals(mode):
+    model = _model("dropout_head")
+    some = run_inference(model, _grid(), GEO, 4, mode, ALL)
+    none = run_inference(model, _grid(), GEO, 4, mode,
+                         InferenceSettings(score_threshold=0.0, mc_prune_score=1.0))
+    assert len(some) > 0 and len(none) == 0
 
 
 def test_deterministic_mode_is_repeatable_for_dropout_configs():
