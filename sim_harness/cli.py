@@ -51,6 +51,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lanes", type=int, default=3)
     p.add_argument("--density", type=float, default=1.0)
     p.add_argument("--policy-frequency", type=int, default=5, help="[Hz]")
+    p.add_argument("--risk-top-k", type=int, default=0,
+                   help="safe candidates scored with risk_bound (0: none, 1: report only)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -66,7 +68,8 @@ def _base_config(args: argparse.Namespace):
                     density=args.density, duration=args.duration,
                     policy_frequency=args.policy_frequency, simulation_frequency=sim_f)
     faults = FaultConfig.standard() if args.faults else FaultConfig()
-    return replace(base, env=env, faults=faults, perception=args.perception)
+    planner = replace(base.planner, risk_top_k=args.risk_top_k)
+    return replace(base, env=env, faults=faults, perception=args.perception, planner=planner)
 
 
 def run(args: argparse.Namespace) -> int:

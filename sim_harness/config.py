@@ -125,12 +125,15 @@ class TrackerConfig:
     gate_chi2 : Mahalanobis gate on the position innovation (chi2, 2 dof).
     birth_speed_std : std of a new track's velocity around the ego's [m/s].
     max_misses : a track dies after this many frames without a detection.
+    confirm_hits : detections before a track is handed to the planner (a new track's
+        velocity is still the prior's, and its predicted hull would span lanes).
     """
 
     process_noise: float = 0.5
     gate_chi2: float = 13.8
     birth_speed_std: float = 6.0
     max_misses: int = 3
+    confirm_hits: int = 3
 
     def __post_init__(self) -> None:
         _positive("process_noise", self.process_noise)
@@ -157,7 +160,10 @@ class PlannerConfig:
     replan_every : policy steps between plans (the plan's controls drive in between).
     gap_margin : longitudinal margin kept behind a hull in the QP [m].
     risk_weight : weight of ``risk_bound`` against progress in the score [m].
-    risk_top_k : number of best safe candidates scored with ``risk_bound``.
+    risk_top_k : number of best safe candidates scored with ``risk_bound`` (0, the
+        default: none, for speed; 1: only the chosen plan's bound is computed and
+        reported; >= 2: the bound takes part in the choice). Each scored candidate costs
+        about as much as the rest of the planning step.
     n_directions : support directions of joint and sampled hulls.
     mc_samples : Monte Carlo samples per hull of the sampled and paper methods (the
         library defaults, 4000 and 10000, cost too much per planning step; fewer

@@ -111,11 +111,12 @@ def run_episode(cfg: SimConfig, seed: int, record: bool = False,
         tracker.velocity_prior = ego_v
         if injector is not None and injector.reset_tracker:
             tracker.reset()
-        tracks = tracker.step(dets.mean, dets.cov, dets.truth, dt)
-        if confirmed > 0 and not np.any(tracks.hits >= 2):
+        tracker.step(dets.mean, dets.cov, dets.truth, dt)
+        tracks = tracker.confirmed()
+        if confirmed > 0 and not np.any(tracker.tracks.hits >= 2):
             counts.add("tracker_reset", f"t={scene.time:.1f}s tracker lost all "
                        f"{confirmed} confirmed tracks")
-            lost_tracks = cfg.tracker.max_misses
+            lost_tracks = cfg.tracker.confirm_hits
         elif lost_tracks:
             lost_tracks -= 1
         degraded |= lost_tracks > 0

@@ -104,7 +104,8 @@ def _make_class():
             from sim_harness.hulls import hull_vertices
 
             dets = self._perception.detect(self._scene, self._rng)
-            tracks = self._tracker.step(dets.mean, dets.cov, dets.truth, self._dt)
+            self._tracker.step(dets.mean, dets.cov, dets.truth, self._dt)
+            tracks = self._tracker.confirmed()
             mean, cov = tracks.box_params()
             order = np.argsort(np.hypot(*(mean[:, :2] - self._scene.ego[:2]).T), kind="stable")
             order = order[: self.max_objects]

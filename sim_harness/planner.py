@@ -193,8 +193,17 @@ class Planner:
         # Objects within reach, judged on their mean boxes (hulls are built for them only,
         # except now and at the horizon's end, which the metrics score for every track).
         near = self._near([list(mean_box_corners(m)) for m in pred_mean], ro)
-        ends = self.hulls(pred_mean[[0, -1]], pred_cov[[0, -1]])
-        mid = self.hulls(pred_mean[1:-1, near], pred_cov[1:-1, near])
+        # One library call for all hulls: its per-call cost dominates at this size.
+        n_obj = pred_mean.shape[1]
+        mids = pred_mean[1:-1, near].reshape(-1, 6)
+        flat = hull_vertices(
+            np.concatenate([pred_mean[[0, -1]].reshape(-1, 6), mids]),
+            np.concatenate([pred_cov[[0, -1]].reshape(-1, 6, 6),
+                            pred_cov[1:-1, near].reshape(-1, 6, 6)]),
+            self.cfg.hull, self.cfg.p, self.rng, self.cfg.n_directions, self.cfg.mc_samples)
+        ends = [flat[:n_obj], flat[n_obj:2 * n_obj]]
+        m = len(near)
+        mid = [flat[2 * n_obj + j * m: 2 * n_obj + (j + 1) * m] for j in range(self.J - 1)]
         verts = [[ends[0][t] for t in near]] + mid + [[ends[1][t] for t in near]]
         obstacles = self.object_swept(verts)
         conflicts = self.conflicts(ego_polys, obstacles)
@@ -223,6 +232,17 @@ class Planner:
                                blocked, blocked_true, hulls_now, hulls_end, ro.states)
         progress = ro.states[safe, -1, 0] - ego[0]
         score = progress - LANE_CHANGE_COST * (lane_idx[safe] != cur)
+        risk = np.full(ro.states.shape[0], np.nan)
+        if self.cfg.risk_top_k > 0 and near:
+            # The best few safe candidates are also scored by the union bound on their
+            # collision probability under the objects' predicted distributions.
+            top = np.argsort(-score, kind="stable")[: self.cfg.risk_top_k]
+            for i in top:
+                risk[safe[i]] = self._risk(ro.states[safe[i]], ego_length, ego_width,
+                                           pred_mean[:, near], pred_cov[:, near])
+            score = score.copy()
+            score[top] -= self.cfg.risk_weight * risk[safe[top]]
+            score[np.setdiff1d(np.arange(score.size), top)] = -np.inf
         best = int(safe[np.argmax(score)])
         kind, chosen = "candidate", ro
         pick = best
@@ -234,7 +254,17 @@ class Planner:
             if not self.blocked(self.ego_swept(ro_s, ego_length, ego_width), obstacles)[0]:
                 kind, chosen, pick = "smoothed", ro_s, 0
         return Plan(chosen.controls[pick], chosen.states[pick], int(lane_idx[best]), kind,
-                    blocked, blocked_true, hulls_now, hulls_end, float("nan"), ro.states)
+                    blocked, blocked_true, hulls_now, hulls_end, float(risk[best]), ro.states)
+
+    def _risk(self, states: np.ndarray, length: float, width: float, pred_mean: np.ndarray,
+              pred_cov: np.ndarray) -> float:
+        """``uncertain_objects.risk_bound`` of one trajectory (K + 1, 4) at the check times."""
+        from uncertain_objects import UncertainBoxes, risk_bound
+
+        s = states[:: self.check_every]
+        ego = box_corners(s[:, 0], s[:, 1], s[:, 2], length, width)
+        preds = [UncertainBoxes(pred_mean[j], cov=pred_cov[j]) for j in range(self.J + 1)]
+        return float(risk_bound(ego, preds, swept=True))
 
     def _near(self, verts: list[list[np.ndarray]], ro: Rollout) -> list[int]:
         """Objects whose polygons come within reach of any candidate (bounding boxes).

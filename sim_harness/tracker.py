@@ -222,6 +222,10 @@ class Tracker:
                                                  self.next_id)
         return self.tracks
 
+    def confirmed(self) -> Tracks:
+        """The tracks with at least ``cfg.confirm_hits`` detections."""
+        return self.tracks.select(self.tracks.hits >= self.cfg.confirm_hits)
+
     def reset(self) -> None:
         """Drop every track (ids keep counting up)."""
         self.tracks = Tracks()

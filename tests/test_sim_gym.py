@@ -24,8 +24,12 @@ def test_check_env_passes(env_id):
     env = gym.make(env_id)
     check_env(env.unwrapped, skip_render_check=True)
     obs, _ = env.reset(seed=0)
+    for _ in range(3):  # tracks are handed over once confirmed
+        obs, reward, term, trunc, info = env.step(np.array([0.0, 0.0], dtype=np.float32))
     n = int(obs["mask"].sum())
     assert n > 0 and np.all(obs["cov"][:n].diagonal(axis1=1, axis2=2) > 0)
-    obs, reward, term, trunc, info = env.step(np.array([0.0, 0.0], dtype=np.float32))
-    assert len(info["hull_vertices"]) == int(obs["mask"].sum())
+    assert len(info["hull_vertices"]) == n
+    h = obs["hulls"][0]
+    centre = obs["mean"][0, :2]
+    assert np.all(h.min(axis=0) <= centre) and np.all(h.max(axis=0) >= centre)
     env.close()
