@@ -64,8 +64,8 @@ def scene(seed: int = 0):
     return hulls, np.array(egos), preds
 
 
-def with_checker(hulls, egos, narrowphase="sat"):
-    checker = CollisionChecker(hulls, narrowphase=narrowphase)
+def with_checker(hulls, egos, narrowphase="sat", broadphase="fcl"):
+    checker = CollisionChecker(hulls, narrowphase=narrowphase, broadphase=broadphase)
     return checker.query_trajectories(egos).by_step
 
 
@@ -99,42 +99,59 @@ def timed(fn, *args, repeat: int = 7) -> tuple[float, object]:
     return float(np.median(runs)), result
 
 
+def interleaved(methods: dict, repeat: int = 9) -> tuple[dict, dict]:
+    """Median time of each method, the methods run in turn in every round (so a change
+    in machine load hits them alike), and each method's last result."""
+    runs = {k: [] for k in methods}
+    results = {}
+    for _ in range(repeat):
+        for name, fn in methods.items():
+            t0 = time.perf_counter()
+            results[name] = fn()
+            runs[name].append(time.perf_counter() - t0)
+    return {k: float(np.median(v)) for k, v in runs.items()}, results
+
+
 def planning_table() -> None:
     hulls, egos, preds = scene()
     n_vertices = np.mean([len(h.vertices) for step in hulls for h in step])
-    t_build, checker = timed(CollisionChecker, hulls)
-    t_query, res = timed(checker.query_trajectories, egos)
-    t_all, ref_checker = timed(with_checker, hulls, egos)
-    t_fcl, ref_fcl = timed(with_checker, hulls, egos, "fcl")
+    checker = CollisionChecker(hulls)
     fcl_checker = CollisionChecker(hulls, narrowphase="fcl")
     fcl_checker.query_trajectories(egos)
-    t_fcl_again, _ = timed(fcl_checker.query_trajectories, egos)
-    t_loop, ref_loop = timed(with_shapely_loop, hulls, egos, repeat=3)
-    t_tree, ref_tree = timed(with_strtree, hulls, egos)
-    for other in (ref_fcl, ref_loop, ref_tree):
-        if not np.array_equal(ref_checker, other):
-            raise SystemExit("the methods disagree")
-    pairs = len(checker._broadphase.candidate_pairs(checker._ego_broadphase(
-        egos.reshape(-1, 4, 2), np.tile(np.arange(N_STEPS), len(egos)), "egos")[0]))
+    methods = {
+        "CollisionChecker (sat narrowphase, FCL tree): build + query":
+            lambda: with_checker(hulls, egos),
+        "  build only (FCL proxies)": lambda: CollisionChecker(hulls),
+        "  query again (ego boxes moved, not rebuilt)":
+            lambda: checker.query_trajectories(egos).by_step,
+        "CollisionChecker (fcl narrowphase, FCL tree): build + query":
+            lambda: with_checker(hulls, egos, "fcl"),
+        "  query again (prisms cached)": lambda: fcl_checker.query_trajectories(egos).by_step,
+        "CollisionChecker (sat narrowphase, numpy broadphase)":
+            lambda: with_checker(hulls, egos, "sat", "numpy"),
+        "shapely per-pair loop": lambda: with_shapely_loop(hulls, egos),
+        "shapely STRtree per step": lambda: with_strtree(hulls, egos),
+    }
+    times, results = interleaved(methods)
+    ref_checker = results["CollisionChecker (sat narrowphase, FCL tree): build + query"]
+    for name, res in results.items():
+        if isinstance(res, np.ndarray) and not np.array_equal(ref_checker, res):
+            raise SystemExit(f"{name} disagrees")
+    layers = np.tile(np.arange(N_STEPS), len(egos))
+    numpy_checker = CollisionChecker(hulls, broadphase="numpy")
+    pairs = len(numpy_checker._aabb_pairs(egos.reshape(-1, 4, 2), layers)[0])
     print(f"planning step: {N_OBJECTS} objects x {N_STEPS} steps (joint 95% hulls, "
           f"{n_vertices:.0f} vertices on average) vs {egos.shape[0]} ego trajectories; "
           f"{pairs} broadphase candidate pairs; {int(ref_checker.sum())} of "
           f"{ref_checker.size} (trajectory, step) pairs blocked")
-    rows = [
-        ("CollisionChecker (narrowphase sat): build + query", t_all),
-        ("  build only (broadphase proxies)", t_build),
-        ("  query again (ego boxes moved, not rebuilt)", t_query),
-        ("CollisionChecker (narrowphase fcl): build + query", t_fcl),
-        ("  query again (prisms cached)", t_fcl_again),
-        ("shapely per-pair loop", t_loop),
-        ("shapely STRtree per step", t_tree),
-    ]
-    print(f"{'method':52s} {'ms':>9s} {'x checker':>10s}")
-    for name, t in rows:
-        print(f"{name:52s} {t * 1e3:9.2f} {t / t_all:10.2f}")
-    t_risk, risk = timed(risk_bound, egos[4], preds, repeat=3)
-    print(f"risk_bound of one trajectory (25 steps x 30 objects, swept): {t_risk * 1e3:.1f} ms, "
-          f"bound {risk:.3g}")
+    t_ref = times["CollisionChecker (sat narrowphase, FCL tree): build + query"]
+    print(f"{'method (median of 9 interleaved rounds)':62s} {'ms':>8s} {'x default':>10s}")
+    for name, t in times.items():
+        print(f"{name:62s} {t * 1e3:8.2f} {t / t_ref:10.2f}")
+    for i in (int(np.argmin(ref_checker.sum(axis=1))), int(np.argmax(ref_checker.sum(axis=1)))):
+        t_risk, risk = timed(risk_bound, egos[i], preds, repeat=3)
+        print(f"risk_bound of trajectory {i} ({int(ref_checker[i].sum())} blocked steps; "
+              f"25 steps x 30 objects, swept): {t_risk * 1e3:.1f} ms, bound {risk:.3g}")
 
 
 def tightness_table() -> None:

@@ -10,6 +10,10 @@ from uncertain_objects import CollisionChecker, collides
 from uncertain_objects.boxes import box_corners
 from uncertain_objects.geometry import convex_hull_points
 
+# (narrowphase, broadphase) combinations; the default is sat over FCL's tree.
+PHASES = [dict(narrowphase="sat", broadphase="fcl"), dict(narrowphase="fcl", broadphase="fcl"),
+          dict(narrowphase="sat", broadphase="numpy")]
+
 
 def random_hulls(rng: np.random.Generator, n: int, spread: float = 20.0) -> list[np.ndarray]:
     out = []
@@ -32,12 +36,12 @@ def pairwise(egos, hulls) -> np.ndarray:
                      for e in egos], dtype=bool).reshape(len(egos), len(hulls))
 
 
-@pytest.mark.parametrize("narrowphase", ["sat", "fcl"])
-def test_query_agrees_with_pairwise_collides(narrowphase):
+@pytest.mark.parametrize("phases", PHASES)
+def test_query_agrees_with_pairwise_collides(phases):
     rng = np.random.default_rng(31)
     hulls = random_hulls(rng, 40)
     egos = random_rects(rng, 30)
-    checker = CollisionChecker(hulls, narrowphase=narrowphase)
+    checker = CollisionChecker(hulls, **phases)
     got = checker.query(egos)
     ref = np.array([[collides(e, h) for h in hulls] for e in egos])
     assert got.shape == (30, 40)
@@ -46,12 +50,12 @@ def test_query_agrees_with_pairwise_collides(narrowphase):
     np.testing.assert_array_equal(got, pairwise(egos, hulls))
 
 
-@pytest.mark.parametrize("narrowphase", ["sat", "fcl"])
-def test_moved_ego_objects_give_fresh_answers(narrowphase):
+@pytest.mark.parametrize("phases", PHASES)
+def test_moved_ego_objects_give_fresh_answers(phases):
     """Queries reuse and move the ego boxes; every answer must match a fresh check."""
     rng = np.random.default_rng(32)
     hulls = random_hulls(rng, 25, spread=10)
-    checker = CollisionChecker(hulls, narrowphase=narrowphase)
+    checker = CollisionChecker(hulls, **phases)
     for _ in range(5):
         egos = random_rects(rng, 12, spread=10)
         np.testing.assert_array_equal(checker.query(egos), pairwise(egos, hulls))
@@ -65,15 +69,15 @@ def test_moved_ego_objects_give_fresh_answers(narrowphase):
     np.testing.assert_array_equal(checker.query(egos), pairwise(egos, hulls))
 
 
-@pytest.mark.parametrize("narrowphase", ["sat", "fcl"])
-def test_time_indexed_trajectories_agree_with_pairwise(narrowphase):
+@pytest.mark.parametrize("phases", PHASES)
+def test_time_indexed_trajectories_agree_with_pairwise(phases):
     rng = np.random.default_rng(33)
     n_steps, n_traj = 6, 5
     hulls = [random_hulls(rng, int(rng.integers(0, 12)), spread=15) for _ in range(n_steps)]
     x = np.linspace(-15, 15, n_steps)
     ego = np.stack([box_corners(x, np.full(n_steps, lane), 0.0, 4.5, 1.9)
                     for lane in np.linspace(-12, 12, n_traj)])
-    checker = CollisionChecker(hulls, narrowphase=narrowphase)
+    checker = CollisionChecker(hulls, **phases)
     assert checker.n_hulls == [len(h) for h in hulls]
     res = checker.query_trajectories(ego)
     ref = np.zeros((n_traj, n_steps), dtype=bool)
@@ -132,3 +136,7 @@ def test_bad_inputs():
     assert CollisionChecker([]).query([sq]).shape == (1, 0)
     with pytest.raises(ValueError, match="sat"):
         CollisionChecker([sq], narrowphase="gjk")
+    with pytest.raises(ValueError, match="numpy"):
+        CollisionChecker([sq], broadphase="sap")
+    with pytest.raises(ValueError, match="narrowphase"):
+        CollisionChecker([sq], narrowphase="fcl", broadphase="numpy")

@@ -205,6 +205,10 @@ def test_risk_bound_sums_terms_and_caps():
     assert risk_bound(traj, preds, swept=False) == pytest.approx(min(1.0, sum(by_hand)))
     near = box_corners(x, np.full(3, -3.5), 0.0, 4.5, 1.9)  # on top of the object
     assert risk_bound(near, [[obj]] * 3) == 1.0
+    # The capped search stops early; its answer is still min(1, sum of all terms).
+    beside = box_corners(x, np.full(3, -3.5 + 2.2), 0.0, 4.5, 1.9)
+    full = sum(float(t.sum()) for t in risk_terms(beside, [boxes] * 3))
+    assert full > 1.0 and risk_bound(beside, [boxes] * 3) == 1.0
 
 
 def test_risk_bound_sweeps_between_samples():

@@ -26,6 +26,9 @@ _RECT_TOL = 1e-9
 #: Narrowphase choices of CollisionChecker: exact separating axes in numpy over all
 #: candidate pairs at once, or one FCL GJK query per pair on convex prisms.
 NARROWPHASES = ("sat", "fcl")
+#: Broadphase choices: FCL's dynamic AABB tree, or a vectorised numpy box-overlap test
+#: per time step (no FCL objects at all; needs the "sat" narrowphase).
+BROADPHASES = ("fcl", "numpy")
 # Candidate pairs per vectorised narrowphase block (bounds memory).
 _SAT_BLOCK = 4096
 
@@ -166,6 +169,10 @@ class CollisionChecker:
         one FCL GJK query per pair on convex prisms (built the first time a hull is a
         candidate, then cached). Both count touching as meeting; ``"fcl"`` also counts
         gaps below about 1e-6 m.
+    broadphase : {"fcl", "numpy"}
+        How candidate pairs are found: FCL's dynamic AABB tree (default) or a
+        vectorised numpy test of axis-aligned boxes per time step (no FCL objects are
+        built; needs ``narrowphase="sat"``).
 
     Notes
     -----
@@ -183,11 +190,19 @@ class CollisionChecker:
     [[True, False], [False, False]]
     """
 
-    def __init__(self, hulls: Sequence | Mapping, narrowphase: str = "sat") -> None:
+    def __init__(self, hulls: Sequence | Mapping, narrowphase: str = "sat",
+                 broadphase: str = "fcl") -> None:
         if narrowphase not in NARROWPHASES:
             raise ValueError(f"narrowphase must be one of {list(NARROWPHASES)}, "
                              f"got {narrowphase!r}")
+        if broadphase not in BROADPHASES:
+            raise ValueError(f"broadphase must be one of {list(BROADPHASES)}, "
+                             f"got {broadphase!r}")
+        if broadphase == "numpy" and narrowphase != "sat":
+            raise ValueError("broadphase='numpy' needs narrowphase='sat', "
+                             f"got narrowphase={narrowphase!r}")
         self.narrowphase: str = narrowphase
+        self.broadphase: str = broadphase
         steps, per_step = self._parse(hulls)
         self.steps: tuple = tuple(steps)
         self.timed: bool = not (len(steps) == 1 and steps[0] is None)
@@ -210,12 +225,13 @@ class CollisionChecker:
             sizes = np.array([len(p) for p in flat])
             starts = np.r_[0, np.cumsum(sizes)[:-1]]
             allv = np.concatenate(flat)
-            lo = np.minimum.reduceat(allv, starts, axis=0)
-            hi = np.maximum.reduceat(allv, starts, axis=0)
-            codes = np.arange(len(flat))
-            proxies, zs = fa.aabb_objects(lo, hi, self._step_of, codes)
-            self._broadphase.add(proxies, codes.tolist(), zs)
-            self._broadphase.setup()
+            self._lo = np.minimum.reduceat(allv, starts, axis=0)
+            self._hi = np.maximum.reduceat(allv, starts, axis=0)
+            if broadphase == "fcl":
+                codes = np.arange(len(flat))
+                proxies, zs = fa.aabb_objects(self._lo, self._hi, self._step_of, codes)
+                self._broadphase.add(proxies, codes.tolist(), zs)
+                self._broadphase.setup()
         self._ego_pool: dict[tuple, tuple[fa.Broadphase, list]] = {}
 
     @staticmethod
@@ -253,11 +269,12 @@ class CollisionChecker:
             self._prisms[code] = obj
         return obj
 
-    def _ego_broadphase(self, polys: list | np.ndarray, layers: np.ndarray, name: str):
-        """Ego objects in a broadphase: (broadphase, objects, padded CCW vertices (n, K, 2)).
+    @staticmethod
+    def _ego_arrays(polys: list | np.ndarray, name: str):
+        """Padded CCW ego vertices (n, K, 2) and, for same-size rectangles, their poses.
 
-        Keys are slot indices. Same-size rectangles reuse pooled ``fcl.Box`` objects,
-        moved to their new poses; other polygons become fresh prisms.
+        Returns ``(vertices, poses)`` with poses (n, 5) = (x, y, yaw, length, width) or
+        None when the footprints are not rectangles of one size.
         """
         n = len(polys)
         if n >= fa.MAX_CODES:
@@ -274,10 +291,19 @@ class CollisionChecker:
         if poses is not None and np.ptp(poses[:, 3]) <= _RECT_TOL * poses[:, 3].max() and (
             np.ptp(poses[:, 4]) <= _RECT_TOL * poses[:, 4].max()
         ):
-            # Counter-clockwise corners for the separating-axis narrowphase.
             e0, e1 = arr[:, 1] - arr[:, 0], arr[:, 2] - arr[:, 1]
             cw = e0[:, 0] * e1[:, 1] - e0[:, 1] * e1[:, 0] < 0
-            ccw = np.where(cw[:, None, None], arr[:, ::-1], arr)
+            return np.where(cw[:, None, None], arr[:, ::-1], arr), poses
+        return _pad([as_polygon(p, f"{name}[{i}]") for i, p in enumerate(polys)]), None
+
+    def _ego_objects(self, vertices: np.ndarray, poses: np.ndarray | None, layers: np.ndarray):
+        """Ego objects in an FCL broadphase: (broadphase, objects); keys are slot indices.
+
+        Same-size rectangles reuse pooled ``fcl.Box`` objects, moved to their new poses;
+        other polygons become fresh prisms.
+        """
+        n = len(vertices)
+        if poses is not None:
             size = (n, float(poses[0, 3]), float(poses[0, 4]), tuple(layers.tolist()))
             pooled = self._ego_pool.get(size)
             if pooled is None:
@@ -288,26 +314,49 @@ class CollisionChecker:
                 bp.setup()
                 self._ego_pool.clear()
                 self._ego_pool[size] = (bp, objs)
-                return bp, objs, ccw
+                return bp, objs
             bp, objs = pooled
             fa.set_box_poses(objs, poses[:, :3], layers, np.arange(n), ego=True)
             bp.update()
-            return bp, objs, ccw
-        checked = [as_polygon(p, f"{name}[{i}]") for i, p in enumerate(polys)]
-        objs = [fa.prism_object(p, layer=int(layers[i]), code=i, ego=True)
-                for i, p in enumerate(checked)]
+            return bp, objs
+        objs = [fa.prism_object(v, layer=int(layers[i]), code=i, ego=True)
+                for i, v in enumerate(vertices)]
         bp = fa.Broadphase()
         bp.add(objs, list(range(n)))
         bp.setup()
-        return bp, objs, _pad(checked)
+        return bp, objs
+
+    def _aabb_pairs(self, vertices: np.ndarray, layers: np.ndarray):
+        """(hull codes, ego slots) whose axis-aligned boxes overlap, step by step (numpy)."""
+        lo, hi = vertices.min(axis=1), vertices.max(axis=1)
+        codes, slots = [], []
+        for s in np.unique(layers):
+            sl = np.flatnonzero(layers == s)
+            cd = np.flatnonzero(self._step_of == s)
+            if not len(cd):
+                continue
+            meet = ((lo[sl, None] <= self._hi[None, cd]) & (hi[sl, None] >= self._lo[None, cd])
+                    ).all(axis=2)
+            i, j = np.nonzero(meet)
+            slots.append(sl[i])
+            codes.append(cd[j])
+        if not codes:
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        return np.concatenate(codes), np.concatenate(slots)
 
     def _hits(self, polys, layers: np.ndarray, name: str) -> list[tuple[int, int, int]]:
         """(ego slot, step index, hull index) of every colliding pair, sorted."""
-        if len(polys) == 0 or len(self._broadphase) == 0:
+        if len(polys) == 0:
             return []
-        bp, objs, ego_pad = self._ego_broadphase(polys, layers, name)
-        pairs = np.array(self._broadphase.candidate_pairs(bp), dtype=np.int64).reshape(-1, 2)
-        codes, slots = pairs[:, 0], pairs[:, 1]
+        ego_pad, poses = self._ego_arrays(polys, name)
+        if len(self._step_of) == 0:
+            return []
+        if self.broadphase == "numpy":
+            codes, slots = self._aabb_pairs(ego_pad, layers)
+        else:
+            bp, objs = self._ego_objects(ego_pad, poses, layers)
+            pairs = np.array(self._broadphase.candidate_pairs(bp), dtype=np.int64).reshape(-1, 2)
+            codes, slots = pairs[:, 0], pairs[:, 1]
         # Separate slabs keep steps apart; the check is kept as a guard.
         same = self._step_of[codes] == layers[slots]
         codes, slots = codes[same], slots[same]

@@ -171,13 +171,18 @@ def _as_batch(boxes: object, name: str) -> UncertainBoxes:
     return UncertainBoxes.from_list(items)
 
 
-def _bounds(egos: np.ndarray, mean: np.ndarray, cov: np.ndarray, rtol: float) -> np.ndarray:
+def _bounds(egos: np.ndarray, mean: np.ndarray, cov: np.ndarray, rtol: float,
+            cap: float | None = None) -> np.ndarray:
     """Bounds (B,) for padded CCW ego polygons (B, K, 2) against boxes (B, 6), (B, 6, 6).
 
     Search on u = log(1 - p): after the end levels P_MIN and P_MAX, each round evaluates
     the joint hulls of every open pair at LEVELS_PER_ROUND levels inside its bracket in
     one vectorised call, keeping the highest level whose hull misses the ego and the
     next one above it, which meets it.
+
+    With ``cap``, the search stops as soon as the sum of the bounds is known to reach
+    it (each open pair's final bound is at least exp of its bracket's high end); the
+    open pairs are then left at their current, valid but looser, bound.
     """
     from uncertain_objects.hull_joint import joint_vertices
 
@@ -207,6 +212,9 @@ def _bounds(egos: np.ndarray, mean: np.ndarray, cov: np.ndarray, rtol: float) ->
     t = np.linspace(0.0, 1.0, LEVELS_PER_ROUND + 2)[1:-1]
     while open_.any():
         idx = np.flatnonzero(open_)
+        if cap is not None and out[~open_].sum() + np.exp(u_hi[idx]).sum() >= cap:
+            out[idx] = np.exp(u_lo[idx])
+            break
         u = u_lo[idx, None] + (u_hi[idx] - u_lo[idx])[:, None] * t[None, :]  # (I, L)
         miss = misses(idx, u)
         # Highest-p level that misses (the bracket's low end is a known miss, its high
@@ -306,18 +314,8 @@ def _trajectory_sets(ego_trajectory: object, swept: bool) -> list[np.ndarray]:
     return [swept_polygon(foot[t], foot[t + 1]) for t in range(len(foot) - 1)] + [foot[-1]]
 
 
-def risk_terms(ego_trajectory: Sequence | np.ndarray, predictions: Sequence,
-               swept: bool = True, rtol: float = 0.01) -> list[np.ndarray]:
-    """Per time step and object, the collision-probability bound of a plan.
-
-    Parameters and the ego sets checked are those of :func:`risk_bound`; all pairs are
-    bounded in one vectorised search.
-
-    Returns
-    -------
-    list over T of numpy.ndarray, shape (N_t,)
-        ``collision_probability_bound`` of step t's ego set against each object.
-    """
+def _risk_terms(ego_trajectory, predictions, swept: bool, rtol: float,
+                cap: float | None) -> list[np.ndarray]:
     rtol = _check_rtol(rtol)
     sets = _trajectory_sets(ego_trajectory, swept)
     preds = list(predictions)
@@ -332,8 +330,23 @@ def risk_terms(ego_trajectory: Sequence | np.ndarray, predictions: Sequence,
     egos = _pad([sets[t] for t, c in enumerate(counts) for _ in range(c)])
     mean = np.concatenate([b.mean for b in batches if len(b)])
     cov = np.concatenate([b.cov for b in batches if len(b)])
-    flat = _bounds(egos, mean, cov, rtol)
+    flat = _bounds(egos, mean, cov, rtol, cap=cap)
     return np.split(flat, np.cumsum(counts)[:-1])
+
+
+def risk_terms(ego_trajectory: Sequence | np.ndarray, predictions: Sequence,
+               swept: bool = True, rtol: float = 0.01) -> list[np.ndarray]:
+    """Per time step and object, the collision-probability bound of a plan.
+
+    Parameters and the ego sets checked are those of :func:`risk_bound`; all pairs are
+    bounded in one vectorised search.
+
+    Returns
+    -------
+    list over T of numpy.ndarray, shape (N_t,)
+        ``collision_probability_bound`` of step t's ego set against each object.
+    """
+    return _risk_terms(ego_trajectory, predictions, swept, rtol, cap=None)
 
 
 def risk_bound(ego_trajectory: Sequence | np.ndarray, predictions: Sequence,
@@ -377,5 +390,5 @@ def risk_bound(ego_trajectory: Sequence | np.ndarray, predictions: Sequence,
     >>> risk_bound(traj, [[b], [b]]) < 1e-6
     True
     """
-    terms = risk_terms(ego_trajectory, predictions, swept=swept, rtol=rtol)
+    terms = _risk_terms(ego_trajectory, predictions, swept, rtol, cap=1.0)
     return float(min(1.0, sum(float(t.sum()) for t in terms)))
