@@ -39,6 +39,7 @@ __all__ = ["Detections", "InferenceSettings", "predictive_moments", "swap_axes",
            "canonicalize", "align_to", "entropy", "params_to_boxes_np", "run_inference",
            "match_passes"]
 
+_PASS_SHIFT = 1.0e4  # [m], separates passes in the joint NMS
 _SWAP = np.zeros((6, 6))
 _SWAP[0, 0] = _SWAP[1, 1] = 1.0
 _SWAP[2, 3] = _SWAP[3, 2] = 1.0
@@ -209,7 +210,7 @@ def match_passes(boxes: list[np.ndarray], scores: list[np.ndarray], iou_threshol
     Returns a list of clusters, each an (n, 2) int array of (pass, index) pairs with
     the seed first.
     """
-    from detector.bev_iou import bev_iou_paired
+    from detector.bev_iou import bev_iou
 
     owner = np.concatenate([np.full(len(b), t) for t, b in enumerate(boxes)]).astype(int)
     local = np.concatenate([np.arange(len(b)) for b in boxes]).astype(int)
@@ -217,12 +218,7 @@ def match_passes(boxes: list[np.ndarray], scores: list[np.ndarray], iou_threshol
         return []
     allb = np.concatenate(boxes, 0)
     alls = np.concatenate(scores, 0)
-    # rotated IoU only for pairs whose circumscribed circles meet
-    rad = 0.5 * np.hypot(allb[:, 2], allb[:, 3])
-    dist = np.hypot(allb[:, None, 0] - allb[None, :, 0], allb[:, None, 1] - allb[None, :, 1])
-    ii, jj = np.nonzero(dist < rad[:, None] + rad[None, :])
-    iou = np.zeros((len(allb), len(allb)))
-    iou[ii, jj] = bev_iou_paired(allb[ii], allb[jj])
+    iou = bev_iou(allb, allb)  # only candidate pairs are clipped
     free = np.ones(len(allb), bool)
     clusters = []
     for seed in np.argsort(-alls, kind="stable"):
@@ -296,17 +292,32 @@ def _anchorwise(p: _Passes, st: InferenceSettings) -> Detections:
 
 def _postprocess_passes(passes: list[_Passes], st: InferenceSettings) -> Detections:
     t_count = len(passes)
+    # one rotated NMS for all passes: each pass is shifted far along x, so boxes of
+    # different passes never overlap and only pairs within a pass are clipped
+    cand = []
+    for t, p in enumerate(passes):  # each p has T=1
+        scores, _ = _scores_labels(p.probs[0])
+        idx = np.where(scores >= st.score_threshold)[0]
+        cand.append((t, idx, scores[idx]))
+    boxes = np.concatenate([params_to_boxes_np(passes[t].y[0][idx]) + [_PASS_SHIFT * t, 0, 0,
+                                                                         0, 0]
+                            for t, idx, _ in cand])
+    allscores = np.concatenate([sc for _, _, sc in cand])
+    owner = np.concatenate([np.full(len(idx), t) for t, idx, _ in cand]).astype(int)
+    local = np.concatenate([idx for _, idx, _ in cand]).astype(int)
+    from detector.bev_iou import rotated_nms
+
+    kept = rotated_nms(boxes, allscores, st.nms_iou) if len(boxes) else np.zeros(0, int)
     per_y, per_ale, per_probs, per_boxes, per_scores = [], [], [], [], []
-    for p in passes:  # each p has T=1
-        y, ale, probs = p.y[0], p.ale[0], p.probs[0]
-        scores, _ = _scores_labels(probs)
-        keep = _nms(y, scores, st)
-        y, ale = canonicalize(y[keep], ale[keep])
+    for t, p in enumerate(passes):
+        keep = local[kept[owner[kept] == t]][: st.max_detections]
+        y, ale = canonicalize(p.y[0][keep], p.ale[0][keep])
+        probs = p.probs[0][keep]
         per_y.append(y)
         per_ale.append(ale)
-        per_probs.append(probs[keep])
+        per_probs.append(probs)
         per_boxes.append(params_to_boxes_np(y))
-        per_scores.append(scores[keep])
+        per_scores.append(_scores_labels(probs)[0])
     clusters = match_passes(per_boxes, per_scores, st.match_iou)
     need = max(1, math.ceil(st.min_pass_fraction * t_count))
     out = []
