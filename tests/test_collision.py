@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import shapely
 
-from uncertain_objects import collides
+from uncertain_objects import collides, distance
 from uncertain_objects.geometry import as_polygon, convex_hull_points
 
 GOLDEN = json.loads((Path(__file__).parent / "data" / "golden_distances.json").read_text())
@@ -22,13 +22,19 @@ def random_convex(rng: np.random.Generator, max_vertices: int = 12) -> np.ndarra
     return convex_hull_points(centre + rng.standard_normal((k, 2)) * axes)
 
 
-def test_collides_agrees_with_shapely_on_random_pairs():
+def test_collides_and_distance_agree_with_shapely_on_random_pairs():
     rng = np.random.default_rng(21)
     n_hit = 0
     for _ in range(1500):
         a, b = random_convex(rng), random_convex(rng)
-        ref = shapely.Polygon(a).intersects(shapely.Polygon(b))
+        pa, pb = shapely.Polygon(a), shapely.Polygon(b)
+        ref = pa.intersects(pb)
         assert collides(a, b) == ref
+        d = distance(a, b)
+        if ref:
+            assert d <= 0.0
+        else:
+            assert d == pytest.approx(pa.distance(pb), rel=1e-9, abs=1e-12)
         n_hit += ref
     assert 300 < n_hit < 1200  # both outcomes well represented
 
