@@ -16,7 +16,7 @@ import json
 
 import numpy as np
 
-__all__ = ["collect", "summarise", "car_recall"]
+__all__ = ["collect", "summarise", "car_recall", "nearest_detections"]
 
 IOU_BINS = (0.0, 0.1, 0.5, 0.7, 1.0001)
 DIST_BINS = (0.0, 10.0, 20.0, 30.0, 40.0, 60.0)
@@ -94,6 +94,30 @@ def car_recall(det, ds, max_range: float = 40.0, radius: float = 2.0, T: int = 1
             "max_range": max_range, "radius": radius}
 
 
+def nearest_detections(det, ds, min_score: float = 0.3) -> list[dict]:
+    """For each labelled Car/Pedestrian/Cyclist: its range and the nearest detection
+    (class, score, centre distance [m]) with score >= min_score."""
+    from detector.model.anchors import CLASSES
+    from detector.train import frame_targets
+
+    rows = []
+    for frame in ds:
+        gt, lab = frame_targets(frame)
+        d = det.detect_detections(frame.points, T=1, mode="deterministic")
+        keep = d.scores >= min_score
+        centres, labels, scores = d.mean[keep, :2], d.labels[keep], d.scores[keep]
+        for box, c in zip(gt, lab):
+            row = {"frame": frame.frame_id, "type": CLASSES[int(c)],
+                   "range": float(np.hypot(box[0], box[1])), "nearest": None}
+            if len(centres):
+                dist = np.hypot(centres[:, 0] - box[0], centres[:, 1] - box[1])
+                j = int(np.argmin(dist))
+                row["nearest"] = {"type": CLASSES[int(labels[j])], "score": float(scores[j]),
+                                  "distance": float(dist[j])}
+            rows.append(row)
+    return rows
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--data", required=True)
@@ -104,6 +128,8 @@ def main(argv=None) -> None:
     ap.add_argument("--mode", default=None)
     ap.add_argument("--frames", type=int, default=0)
     ap.add_argument("--recall", action="store_true", help="car recall check instead")
+    ap.add_argument("--nearest", action="store_true",
+                    help="nearest detection of every labelled object instead")
     args = ap.parse_args(argv)
     import torch
 
@@ -115,6 +141,8 @@ def main(argv=None) -> None:
     ds = KittiDataset(args.data, args.split)
     if args.recall:
         print(json.dumps(car_recall(det, ds), indent=1))
+    elif args.nearest:
+        print(json.dumps(nearest_detections(det, ds), indent=1))
     else:
         rec = collect(det, ds, args.T, args.mode, args.frames)
         print(json.dumps(summarise(rec), indent=1))
