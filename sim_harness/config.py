@@ -159,6 +159,7 @@ class PlannerConfig:
     accel_max, brake_comfort, brake_max : acceleration limits [m/s^2].
     replan_every : policy steps between plans (the plan's controls drive in between).
     gap_margin : longitudinal margin kept behind a hull in the QP [m].
+    headway_s : the checked ego footprint reaches this time headway ahead [s].
     risk_weight : weight of ``risk_bound`` against progress in the score [m].
     risk_top_k : number of best safe candidates scored with ``risk_bound`` (0, the
         default: none, for speed; 1: only the chosen plan's bound is computed and
@@ -181,6 +182,7 @@ class PlannerConfig:
     brake_max: float = 5.0
     replan_every: int = 2
     gap_margin: float = 2.0
+    headway_s: float = 0.8
     risk_weight: float = 20.0
     risk_top_k: int = 0
     n_directions: int = 32

@@ -121,7 +121,13 @@ class Planner:
         m = self.check_every * self.env.substeps
         f = ro.fine
         corners = box_corners(f[..., 0], f[..., 1], f[..., 2], length, width)  # (C, F, 4, 2)
-        sets = [corners[i, j * m:(j + 1) * m + 1].reshape(-1, 2)
+        # The footprint reaches a time headway ahead, so a plan keeps a following gap
+        # and does not close in on a slower vehicle just beyond the horizon.
+        reach = self.cfg.headway_s * f[..., 3:4] * np.stack([np.cos(f[..., 2]),
+                                                             np.sin(f[..., 2])], axis=-1)
+        ahead = corners[:, :, :2] + reach[:, :, None, :]  # the two front corners, moved
+        pts = np.concatenate([corners, ahead], axis=2)  # (C, F, 6, 2)
+        sets = [pts[i, j * m:(j + 1) * m + 1].reshape(-1, 2)
                 for i in range(c) for j in range(self.J)]
         flat = convex_hulls(sets)
         return [flat[i * self.J:(i + 1) * self.J] for i in range(c)]
