@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import shapely
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from uncertain_objects import CollisionChecker, collides
 from uncertain_objects.boxes import box_corners
@@ -140,3 +142,34 @@ def test_bad_inputs():
         CollisionChecker([sq], broadphase="sap")
     with pytest.raises(ValueError, match="narrowphase"):
         CollisionChecker([sq], narrowphase="fcl", broadphase="numpy")
+
+
+def test_real_hulls_per_step_agree_with_shapely():
+    """Joint hulls of predicted objects (the Hull fast path) against shapely."""
+    from catalogue import CATALOGUE
+
+    from uncertain_objects import UncertainBoxes, confidence_hulls
+
+    # The huge objects' hulls would cover every ego placement.
+    boxes = UncertainBoxes.from_list([b for k, b in CATALOGUE.items() if "huge" not in k])
+    hulls = [confidence_hulls(boxes, p) for p in (0.5, 0.9, 0.99)]
+    rng = np.random.default_rng(34)
+    ego = np.stack([random_rects(rng, 3, spread=20) for _ in range(8)])  # (8 traj, 3 steps)
+    for phases in PHASES:
+        res = CollisionChecker(hulls, **phases).query_trajectories(ego)
+        for i in range(8):
+            for t in range(3):
+                ref = any(shapely.Polygon(ego[i, t]).intersects(h.polygon) for h in hulls[t])
+                assert res.by_step[i, t] == ref
+    assert res.by_step.any() and not res.by_step.all()
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n_hulls=st.integers(0, 15), n_ego=st.integers(1, 10))
+def test_query_property(seed, n_hulls, n_ego):
+    rng = np.random.default_rng(seed)
+    hulls = random_hulls(rng, n_hulls, spread=8)
+    egos = random_rects(rng, n_ego, spread=8, length=rng.uniform(0.5, 6), width=1.0)
+    for phases in PHASES:
+        got = CollisionChecker(hulls, **phases).query(egos)
+        np.testing.assert_array_equal(got, pairwise(egos, hulls))
