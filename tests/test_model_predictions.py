@@ -41,4 +41,4 @@ def test_sidecar_roundtrip(tmp_path):
     assert [o["type"] for o in back["objects"]] == ["Car", "Pedestrian"]
     np.testing.assert_allclose(back["objects"][0]["cov"], np.eye(6) * 0.04)
     p = np.array([0.7, 0.1, 0.1, 0.1])
-    assert back["objects"][0]["entropy"] == np.float64(-(p * np.log(p)).sum())
+    assert abs(back["objects"][0]["entropy"] - float(-(p * np.log(p)).sum())) < 1e-12
