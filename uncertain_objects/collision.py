@@ -15,7 +15,7 @@ import numpy as np
 from uncertain_objects import fcl_adapter as fa
 from uncertain_objects.geometry import (
     as_polygon,
-    max_separation_many,
+    meet_many,
     signed_distance,
     swept_polygon,
 )
@@ -364,11 +364,8 @@ class CollisionChecker:
             hit = np.zeros(len(codes), dtype=bool)
             for b in range(0, len(codes), _SAT_BLOCK):
                 c, e = codes[b:b + _SAT_BLOCK], slots[b:b + _SAT_BLOCK]
-                ego, hull = ego_pad[e], self._hull_pad[c]
-                scale = 1.0 + np.maximum(np.abs(ego).max(axis=(1, 2)),
-                                         np.abs(hull).max(axis=(1, 2)))
                 # Touching counts as meeting; round-off of 1e-12 relative counts too.
-                hit[b:b + _SAT_BLOCK] = max_separation_many(ego, hull) <= 1e-12 * scale
+                hit[b:b + _SAT_BLOCK] = meet_many(ego_pad[e], self._hull_pad[c], 1e-12)
         else:
             hit = np.array([fa.collide(objs[e], self._hull_prism(c))
                             for c, e in zip(codes.tolist(), slots.tolist())], dtype=bool)

@@ -348,6 +348,44 @@ def max_separation_many(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.maximum(gaps(a, b), gaps(b, a))
 
 
+def meet_many(a: np.ndarray, b: np.ndarray, rtol: float = 1e-12) -> np.ndarray:
+    """Row-wise separating-axis intersection test of polygon batches.
+
+    Parameters
+    ----------
+    a : numpy.ndarray, shape (B, Ka, 2)
+    b : numpy.ndarray, shape (B, Kb, 2)
+        Counter-clockwise convex polygons [m]; repeated vertices (padding) are allowed.
+    rtol : float
+        Gaps up to ``rtol`` times the pair's coordinate scale count as touching.
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (B,)
+        True where row i's polygons overlap or touch. The same decision as
+        ``max_separation_many(a, b) <= rtol * scale`` without normalising the axes.
+    """
+    scale = 1.0 + np.maximum(np.abs(a).max(axis=(1, 2)), np.abs(b).max(axis=(1, 2)))
+    tol2 = (rtol * scale) ** 2
+
+    def separated(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        e = np.concatenate((p[:, 1:], p[:, :1]), axis=1) - p
+        nx, ny = e[..., 1], -e[..., 0]  # outward, not normalised
+        own = nx * p[..., 0] + ny * p[..., 1]
+        qx, qy = q[:, None, :, 0], q[:, None, :, 1]
+        if q.shape[1] <= 8:
+            gap = nx * qx[..., 0] + ny * qy[..., 0]
+            for j in range(1, q.shape[1]):
+                gap = np.minimum(gap, nx * qx[..., j] + ny * qy[..., j])
+        else:
+            gap = (nx[..., None] * qx + ny[..., None] * qy).min(axis=2)
+        gap -= own
+        # gap / |n| > tol, squared; zero-length edges (n = 0) never separate.
+        return ((gap > 0) & (gap * gap > tol2[:, None] * (nx * nx + ny * ny))).any(axis=1)
+
+    return ~(separated(a, b) | separated(b, a))
+
+
 def swept_polygon(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Convex hull of two footprints: the area a convex body covers moving from a to b.
 
