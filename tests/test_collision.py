@@ -105,3 +105,25 @@ def test_as_polygon_normalises():
     start = int(np.flatnonzero((v == [0, 0]).all(axis=1))[0])
     assert np.roll(v, -start, axis=0).tolist() == [[0, 0], [1, 0], [1, 1], [0, 1]]
     assert v.dtype == np.float64
+
+
+def test_batched_pair_tests_agree_with_shapely():
+    """meet_many / max_separation_many on padded batches, touching pairs included."""
+    from uncertain_objects.geometry import max_separation_many, meet_many
+
+    rng = np.random.default_rng(23)
+    a = [random_convex(rng) for _ in range(400)]
+    b = [random_convex(rng, max_vertices=30) for _ in range(400)]
+    sq = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+    a += [sq, sq, sq]
+    b += [sq + [1, 0], sq + [1, 1], sq + [1.001, 0]]  # edge contact, corner contact, gap
+
+    def pad(polys):
+        k = max(len(p) for p in polys)
+        return np.stack([np.vstack([p, np.repeat(p[-1:], k - len(p), axis=0)]) for p in polys])
+
+    ref = np.array([shapely.Polygon(p).intersects(shapely.Polygon(q)) for p, q in zip(a, b)])
+    np.testing.assert_array_equal(meet_many(pad(a), pad(b)), ref)
+    sep = max_separation_many(pad(a), pad(b))
+    np.testing.assert_array_equal(sep <= 1e-12, ref)
+    assert ref[-3:].tolist() == [True, True, False]
