@@ -153,7 +153,10 @@ class TrajectoryCollisions(NamedTuple):
 
 
 class CollisionChecker:
-    """FCL broadphase over many hulls, for one time step or indexed by time step.
+    """Many hulls against many ego footprints, for one time step or per time step.
+
+    Candidate pairs come from an FCL broadphase (a dynamic AABB tree) and are decided
+    exactly; a planner checks all its candidate trajectories in one query.
 
     Parameters
     ----------
@@ -162,7 +165,6 @@ class CollisionChecker:
         (K, 2) vertices [m]) for one time step, or one such sequence per time step
         (a list over T, or a mapping from step key to sequence; a mapping's steps are
         taken in sorted key order). A step may hold no hulls.
-
     narrowphase : {"sat", "fcl"}
         How candidate pairs found by the broadphase are decided: ``"sat"`` (default)
         tests all of them at once with exact separating axes in numpy; ``"fcl"`` runs
@@ -213,7 +215,7 @@ class CollisionChecker:
              for j, h in enumerate(items)]
             for key, items in zip(steps, per_step)
         ]
-        self._prisms: dict[tuple[int, int], object] = {}
+        self._prisms: dict[int, object] = {}  # fcl narrowphase: prism per hull code
         self._broadphase = fa.Broadphase()
         flat = [p for step in self._polys for p in step]
         if len(flat) >= fa.MAX_CODES:
