@@ -14,8 +14,11 @@ from detector.model.box_coding import encode
 __all__ = ["assign_anchors", "assign_rois", "sample_rois", "ANCHOR_IOU", "ROI_FG_IOU",
            "ROI_BG_IOU"]
 
-# (positive, negative) IoU thresholds per class: car, pedestrian, cyclist.
-ANCHOR_IOU = ((0.6, 0.45), (0.5, 0.35), (0.5, 0.35))
+# (positive, negative) IoU thresholds per class: car, pedestrian, cyclist. Anchors are
+# 0.64 m apart at the default cells, so an object between two anchor centres overlaps
+# its best anchor by less than at finer strides: the thresholds are lower than
+# SECOND's (0.6/0.45, 0.5/0.35).
+ANCHOR_IOU = ((0.5, 0.35), (0.3, 0.15), (0.35, 0.2))
 ROI_FG_IOU = (0.5, 0.4, 0.4)
 ROI_BG_IOU = 0.25
 

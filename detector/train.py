@@ -49,6 +49,8 @@ class TrainSettings:
         stops (checkpointed) when it is spent, and the cosine schedule follows whichever
         of steps or time is further along, so the rate reaches lr_min in budget.
     init : checkpoint to start from (fine-tuning from the baseline).
+    repeat : times per epoch a frame is used when it holds a car / pedestrian / cyclist
+        (the largest applies; rare classes are seen more often).
     """
 
     data: str
@@ -67,6 +69,7 @@ class TrainSettings:
     checkpoint_every: float = 180.0
     max_minutes: float = 0.0
     init: str | None = None
+    repeat: tuple[int, int, int] = (1, 2, 4)
     seed: int = 0
     device: str = "cpu"
     threads: int = 1
@@ -180,6 +183,19 @@ def _load_init(model: TwoStageDetector, path) -> list[str]:
     return sorted(set(own) - set(fit))
 
 
+def repeated_indices(ds, repeat) -> np.ndarray:
+    """Frame indices of one epoch, each frame repeated by its rarest class's factor."""
+    from detector.kitti import read_labels
+
+    out = []
+    for i in range(len(ds)):
+        path = ds.path("label", i)
+        types = {o.type for o in read_labels(path)} if path.is_file() else set()
+        r = max([1] + [repeat[k] for k, c in enumerate(CLASSES) if c in types])
+        out.extend([i] * int(r))
+    return np.asarray(out, dtype=np.int64)
+
+
 def _lr_at(step: int, total: int, st: TrainSettings, seconds: float = 0.0) -> float:
     f = step / max(total, 1)
     if st.max_minutes:
@@ -240,7 +256,8 @@ def train(st: TrainSettings, resume: bool = False) -> dict:
         raise ValueError(f"data: the train split of {st.data} is empty")
     model = TwoStageDetector(st.config, len(spec.channels), width=st.width).to(device)
     opt = torch.optim.Adam(model.parameters(), lr=st.lr)
-    steps_per_epoch = math.ceil(len(train_ds) / st.batch_size)
+    epoch_items = repeated_indices(train_ds, st.repeat)
+    steps_per_epoch = math.ceil(len(epoch_items) / st.batch_size)
     total = steps_per_epoch * st.epochs
     state = {"step": 0, "best": -1.0, "bad": 0, "log": [], "stopped": None, "seconds": 0.0}
     last = out / "last.pt"
@@ -281,9 +298,12 @@ def train(st: TrainSettings, resume: bool = False) -> dict:
     while state["step"] < total and stop is None:
         step = state["step"]
         epoch, pos = divmod(step, steps_per_epoch)
-        order = np.random.default_rng([st.seed, epoch]).permutation(len(train_ds))
-        idx = order[pos * st.batch_size:(pos + 1) * st.batch_size]
-        rngs = [np.random.default_rng([st.seed, epoch, int(i)]) for i in idx]
+        order = epoch_items[np.random.default_rng([st.seed, epoch]).permutation(
+            len(epoch_items))]
+        sel = slice(pos * st.batch_size, (pos + 1) * st.batch_size)
+        idx = order[sel]
+        rngs = [np.random.default_rng([st.seed, epoch, k])
+                for k in range(sel.start, sel.start + len(idx))]
         batch = _batch(train_ds, idx, spec, st, rngs, device)
         lr = _lr_at(step, total, st, seconds())
         for g in opt.param_groups:
