@@ -183,3 +183,34 @@ def test_saved_and_loaded_detector_agree(detector_ckpt):
     direct = run_inference(model, grid, GEO, 1, "deterministic")
     via = det.detect_detections(_points(), mode="deterministic")
     np.testing.assert_allclose(via.mean, direct.mean, atol=1e-6)
+
+
+def test_anchorwise_agrees_with_the_pure_moments():
+    from detector.model.box_coding import decode, decode_jacobian
+    from detector.model.dropout import set_mc_dropout
+
+    model = _model("l1_dropout")
+    st = InferenceSettings(score_threshold=0.0, nms_iou=1.0, mc_prune_score=0.0)
+    torch.manual_seed(11)
+    det = run_inference(model, _grid(), GEO, 5, "anchorwise", st)
+    # the same stages by hand, same random stream
+    torch.manual_seed(11)
+    set_mc_dropout(model, True)
+    with torch.no_grad():
+        feats = model.backbone(_grid())
+        anchors = model.anchors(feats.shape[2], feats.shape[3], GEO)
+        rois = model.propose(model.rpn(feats), anchors, model.num_rois, model.pre_nms)[0][0]
+        flat = model.head.features(model.pool_rois(feats, [rois], GEO))
+        out = model.head.fully_connected(flat[None].expand(5, -1, -1))
+    set_mc_dropout(model, False)
+    y = decode(out.reg, rois).double().numpy()
+    a = decode_jacobian(rois).double().numpy()
+    var = torch.exp(out.reg_logvar).double().numpy()
+    ale = np.einsum("rij,trj,rkj->trik", a, var, a)
+    mean, epi, al = canonicalize(*predictive_moments(y, ale))
+    score = torch.softmax(out.cls_logits, -1).mean(0)[:, :3].max(1).values.numpy()
+    order = np.argsort(-score, kind="stable")
+    assert len(det) == len(order)
+    np.testing.assert_allclose(det.mean, mean[order], atol=1e-5)
+    np.testing.assert_allclose(det.cov_epistemic, epi[order], atol=1e-6)
+    np.testing.assert_allclose(det.cov_aleatoric, al[order], atol=1e-6)
