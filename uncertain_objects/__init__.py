@@ -10,7 +10,7 @@ only.
 
 from uncertain_objects.boxes import UncertainBox, UncertainBoxes
 from uncertain_objects.calibration import Calibrator, ClassCalibration, conformal_level
-from uncertain_objects.collision import CollisionChecker, collides, distance
+from uncertain_objects.collision import CollisionChecker, TrajectoryCollisions, collides, distance
 from uncertain_objects.coverage import coverage_level
 from uncertain_objects.hull import Hull, HullMethod, confidence_hull, confidence_hulls
 from uncertain_objects.matching import DEFAULT_RADIUS, MatchResult, match_boxes, match_detections
@@ -20,7 +20,9 @@ from uncertain_objects.probability import (
     CollisionProbability,
     collision_probability,
     collision_probability_bound,
+    collision_probability_bounds,
     risk_bound,
+    risk_terms,
 )
 from uncertain_objects.sampling import sample_footprints
 
@@ -31,6 +33,7 @@ __all__ = [
     "Calibrator",
     "ClassCalibration",
     "MatchResult",
+    "TrajectoryCollisions",
     "conformal_level",
     "match_boxes",
     "match_detections",
@@ -43,6 +46,7 @@ __all__ = [
     "collides",
     "collision_probability",
     "collision_probability_bound",
+    "collision_probability_bounds",
     "confidence_hull",
     "confidence_hulls",
     "coverage_level",
@@ -51,6 +55,7 @@ __all__ = [
     "multiplicative_std",
     "predict",
     "risk_bound",
+    "risk_terms",
     "sample_footprints",
     "total_variance",
 ]
