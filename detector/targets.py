@@ -38,7 +38,7 @@ def assign_anchors(anchors: torch.Tensor, anchor_cls: torch.Tensor, gt_boxes: to
     if gt_boxes.shape[0] == 0:
         return labels, reg
     iou = aligned_iou(nearest_bev(anchors), nearest_bev(gt_boxes))  # (K, G)
-    iou = torch.where(anchor_cls[:, None] == gt_labels[None, :], iou, torch.zeros(()))
+    iou = torch.where(anchor_cls[:, None] == gt_labels[None, :], iou, torch.zeros_like(iou))
     best, idx = iou.max(1)
     pos_t = torch.tensor([t[0] for t in ANCHOR_IOU], device=anchors.device)[anchor_cls]
     neg_t = torch.tensor([t[1] for t in ANCHOR_IOU], device=anchors.device)[anchor_cls]
@@ -81,5 +81,5 @@ def sample_rois(cls: torch.Tensor, generator: torch.Generator | None = None,
     fg = torch.nonzero((cls >= 0) & (cls < 3)).flatten()
     bg = torch.nonzero(cls == 3).flatten()
     n_bg = min(bg.numel(), max(bg_ratio * fg.numel(), min_bg))
-    perm = torch.randperm(bg.numel(), generator=generator)[:n_bg]
+    perm = torch.randperm(bg.numel(), generator=generator)[:n_bg].to(bg.device)
     return torch.cat([fg, bg[perm]])

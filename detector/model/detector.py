@@ -116,12 +116,14 @@ class TwoStageDetector(nn.Module):
 
     # -- stages --------------------------------------------------------------------
     def anchors(self, hf: int, wf: int, geo: GridGeometry) -> torch.Tensor:
-        """Anchors (Hf * Wf * A, 5) of a feature map, cached by shape and geometry."""
-        key = (hf, wf, geo)
+        """Anchors (Hf * Wf * A, 5) of a feature map, cached by shape and geometry, on
+        the model's device."""
+        device = next(self.parameters()).device
+        key = (hf, wf, geo, str(device))
         if key not in self._anchor_cache:
             if len(self._anchor_cache) > 8:
                 self._anchor_cache.clear()
-            self._anchor_cache[key] = make_anchors(hf, wf, geo.x0, geo.y0, geo.step)
+            self._anchor_cache[key] = make_anchors(hf, wf, geo.x0, geo.y0, geo.step, device)
         return self._anchor_cache[key]
 
     def propose(self, rpn: RPNOutput, anchors: torch.Tensor, num: int, pre_nms: int

@@ -57,8 +57,8 @@ def laplace_nll(residual: torch.Tensor, logvar: torch.Tensor) -> torch.Tensor:
 def _noisy(logits: torch.Tensor, logvar: torch.Tensor, samples: int,
            generator: torch.Generator | None) -> torch.Tensor:
     std = torch.exp(0.5 * logvar.clamp(LOGVAR_MIN, LOGVAR_MAX))
-    eps = torch.randn((samples, *logits.shape), generator=generator, dtype=logits.dtype,
-                      device=logits.device)
+    eps = torch.randn((samples, *logits.shape), generator=generator,
+                      dtype=logits.dtype).to(logits.device)  # the generator lives on the CPU
     return logits[None] + std[None] * eps
 
 

@@ -59,7 +59,7 @@ def compute_losses(model: TwoStageDetector, batch: GridBatch, num_rois: int = 12
     feats = model.backbone(batch.grid)
     rpn = model.rpn(feats)
     anchors = model.anchors(feats.shape[2], feats.shape[3], geo)
-    acls = anchor_classes().repeat(feats.shape[2] * feats.shape[3])
+    acls = anchor_classes(feats.device).repeat(feats.shape[2] * feats.shape[3])
     nb = batch.grid.shape[0]
 
     cls_terms, reg_terms, n_pos = [], [], 0
