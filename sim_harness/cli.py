@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
                               peers=not args.no_peers)
     try:
         for s in settings:
-            check_hull_method(s.planner.hull)
+            check_hull_method(s.planner.hull, s.perception)
         make_perception(base)
     except (HullUnavailable, PerceptionUnavailable) as exc:
         raise CommandError(str(exc)) from None

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -64,7 +64,12 @@ def run_episode(cfg: SimConfig, seed: int, record: bool = False,
     cfg : the setting. seed : episode seed (traffic, perception noise, faults).
     record : keep a :class:`Frame` per step for the video.
     """
-    check_hull_method(cfg.planner.hull)
+    check_hull_method(cfg.planner.hull, cfg.perception)
+    calibration = None
+    if cfg.policy != "idm" and cfg.planner.hull == "calibrated":
+        from sim_harness.calibrate import fit_calibration
+
+        calibration = fit_calibration(cfg)
     timings = dict.fromkeys(STAGES, 0.0)
     clock = time.perf_counter
     t0 = clock()
@@ -95,7 +100,10 @@ def run_episode(cfg: SimConfig, seed: int, record: bool = False,
         injector = FaultInjector(perception, cfg.faults, np.random.default_rng([seed, 2]))
         perception = injector
     tracker = Tracker(cfg.tracker)
-    planner = Planner(cfg.planner, cfg.env, rng=np.random.default_rng([seed, 3]))
+    planner_cfg = cfg.planner
+    if calibration is not None:  # joint hulls at the calibrated level
+        planner_cfg = replace(cfg.planner, hull="joint", p=calibration.level)
+    planner = Planner(planner_cfg, cfg.env, rng=np.random.default_rng([seed, 3]))
     times = planner.check_times
     plan: Plan | None = None
     step_in_plan = 0
@@ -111,7 +119,8 @@ def run_episode(cfg: SimConfig, seed: int, record: bool = False,
         tracker.velocity_prior = ego_v
         if injector is not None and injector.reset_tracker:
             tracker.reset()
-        tracker.step(dets.mean, dets.cov, dets.truth, dt)
+        det_cov = dets.cov if calibration is None else calibration.apply(dets.mean, dets.cov)
+        tracker.step(dets.mean, det_cov, dets.truth, dt)
         tracks = tracker.confirmed()
         if confirmed > 0 and not np.any(tracker.tracks.hits >= 2):
             counts.add("tracker_reset", f"t={scene.time:.1f}s tracker lost all "

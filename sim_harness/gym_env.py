@@ -57,7 +57,10 @@ def _make_class():
 
             cfg = config or replace(default_config(),
                                     env=replace(default_config().env, duration=20.0))
-            check_hull_method(cfg.planner.hull)
+            check_hull_method(cfg.planner.hull, cfg.perception)
+            if cfg.planner.hull == "calibrated":
+                raise ValueError("UncertainHighway-v0 does not take hull 'calibrated' yet; "
+                                 "use median, paper, joint or sampled")
             self.cfg = cfg
             self.max_objects, self.max_vertices = max_objects, max_vertices
             self._perception = make_perception(cfg)

@@ -2,8 +2,9 @@
 
 Polygons travel as lists of (K, 2) float64 vertex arrays, counter-clockwise, in the
 road frame (DESIGN.md orientation) [m]. The hull methods come from
-``uncertain_objects``; ``median`` is the mean box itself, and ``calibrated`` needs the
-calibrator, which this harness does not ship yet (it says so rather than guess).
+``uncertain_objects``; ``median`` is the mean box itself. ``calibrated`` is resolved
+before planning (:mod:`sim_harness.calibrate`: scaled covariances and a joint hull at
+the calibrated level) and never reaches :func:`hull_vertices`.
 """
 
 from __future__ import annotations
@@ -20,12 +21,12 @@ class HullUnavailable(RuntimeError):
     """A hull method this installation cannot build."""
 
 
-def check_hull_method(method: str) -> None:
+def check_hull_method(method: str, perception: str = "noise") -> None:
     """Refuse, before an episode starts, a hull method that cannot run here."""
-    if method == "calibrated":
+    if method == "calibrated" and perception != "noise":
         raise HullUnavailable(
-            "hull 'calibrated' needs a fitted calibrator, which the harness does not load "
-            "yet; use median, paper, joint or sampled")
+            f"hull 'calibrated' is fitted for noise perception only so far, not for "
+            f"{perception!r}; use median, paper, joint or sampled")
 
 
 def mean_box_corners(mean: np.ndarray) -> np.ndarray:
@@ -50,7 +51,9 @@ def hull_vertices(mean: np.ndarray, cov: np.ndarray, method: str, p: float,
     n_samples : Monte Carlo samples of the sampled and paper methods (None: the
         library's defaults).
     """
-    check_hull_method(method)
+    if method == "calibrated":
+        raise HullUnavailable("hull 'calibrated' is resolved to joint hulls at the "
+                              "calibrated level before planning (sim_harness.calibrate)")
     mean = np.asarray(mean, dtype=np.float64).reshape(-1, 6)
     cov = np.asarray(cov, dtype=np.float64).reshape(-1, 6, 6)
     if mean.shape[0] == 0:

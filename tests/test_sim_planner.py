@@ -62,7 +62,7 @@ def test_median_hull_is_the_box_and_calibrated_is_refused():
     (v,) = hull_vertices(m, c, "median", 0.95)
     assert shapely.Polygon(v).equals(shapely.box(8.0, 0.0, 12.0, 2.0))
     with pytest.raises(HullUnavailable, match="calibrat"):
-        hull_vertices(m, c, "calibrated", 0.95)
+        hull_vertices(m, c, "calibrated", 0.95)  # resolved to joint before planning
 
 
 def _predictions(planner, xy, v, std=0.0):
