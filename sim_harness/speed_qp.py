@@ -17,6 +17,8 @@ reproducible whatever ran earlier in the same process.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 NO_GAP = 1e4  # s_max where no hull constrains the step [m]
@@ -85,7 +87,9 @@ class SpeedQP:
         self.v_ref.value = np.asarray(v_ref, dtype=np.float64)
         self.s_max.value = np.minimum(np.asarray(s_max, dtype=np.float64), NO_GAP)
         try:
-            self.problem.solve(solver=self.solver, warm_start=False)
+            with warnings.catch_warnings():  # "optimal_inaccurate" is judged below
+                warnings.simplefilter("ignore", UserWarning)
+                self.problem.solve(solver=self.solver, warm_start=False)
         except Exception:  # noqa: BLE001 - a solver failure falls back to the raw profile
             return None
         self.solves += 1
