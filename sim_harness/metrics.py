@@ -4,12 +4,16 @@ Columns (all floats unless noted): ``collided`` (0/1, highway-env's crash flag),
 ``distance_m`` (ego progress along the road [m]), ``mean_speed`` [m/s], ``min_gap_m``
 (bumper gap to the vehicle ahead in the ego's lateral band [m]), ``min_ttc_s``
 (time to collision with it, inf when never closing), ``hard_brake_s`` (time with
-acceleration below ``-hard_brake`` [s]), ``coverage`` (fraction of (object, step)
-pairs whose true footprint lies inside its current hull), ``coverage_horizon`` (the
-same for the hull predicted a horizon earlier), ``hull_area_ratio`` (mean hull area
-over true area), ``blocked_share`` (planning steps where the hulls blocked a
-candidate the true boxes allowed), ``emergency_share`` (planning steps without a safe
-candidate), ``steps`` (int). Undefined means (no pairs) are NaN.
+acceleration below ``-hard_brake`` [s]), ``coverage`` (fraction of (object,
+planning step) pairs, over the confirmed tracks whose last detection came from a true
+object, whose true footprint lies inside the track's current hull),
+``coverage_horizon`` (the same for the hull predicted a horizon earlier, against the
+footprint at the horizon's end), ``hull_area_ratio`` (mean hull area over true area),
+``blocked_share`` (planning steps where the hulls blocked a candidate that the true
+boxes, extrapolated at their true velocities over the horizon, allowed),
+``emergency_share`` (planning steps without a safe candidate), ``mean_risk_bound``
+(the driven plans' ``risk_bound`` when computed), ``steps`` (int). Undefined means
+(no pairs) are NaN.
 """
 
 from __future__ import annotations
