@@ -15,7 +15,7 @@ from uncertain_objects.cli import main
 
 MODEL_KEYS = {"display_name", "config", "mode", "T", "n_frames", "n_detections", "n_matched",
               "calibration", "ap", "ap_full", "timing", "rates", "uncertainty", "convergence",
-              "coverage", "figures"}
+              "coverage", "coverage_headline", "figures"}
 
 
 def _check_report(out, n_models=1):

@@ -12,8 +12,9 @@ and ``OUT/cache/<model>/`` (the detections, see :mod:`detector.report.cache`), s
 (median/mean ms with T passes and with one deterministic pass), ``rates`` (misses and
 false positives, :func:`~detector.report.analyses.matching_rates`), ``uncertainty``
 (:func:`~detector.report.analyses.uncertainty_stats`), ``convergence``, ``coverage``
-(:func:`~detector.report.coverage.hull_coverage`) and ``figures`` (``iou, distance,
-base_angle, coverage, scenes``: paths relative to OUT).
+(:func:`~detector.report.coverage.hull_coverage`), ``coverage_headline`` (joint and
+calibrated joint at p = 0.9, 0.95: share, n, standard error, within 2 points) and
+``figures`` (``iou, distance, base_angle, coverage, scenes``: paths relative to OUT).
 """
 
 from __future__ import annotations
@@ -133,6 +134,7 @@ def build_report(caches: dict, calibrations: dict, out, settings: dict,
             "ap": ap_summary(meta), "ap_full": meta.get("ap"), "timing": timing_summary(meta),
             "rates": matching_rates(cache, matches), "uncertainty": stats,
             "convergence": meta.get("convergence"), "coverage": cov,
+            "coverage_headline": _headline(cov),
             "figures": {k: str(v.relative_to(out)) for k, v in figs.items()},
         }
     if any(conv.values()):
@@ -144,6 +146,23 @@ def build_report(caches: dict, calibrations: dict, out, settings: dict,
     (out / "report.json").write_text(json.dumps(report, indent=1, default=_json_default))
     (out / "report.md").write_text(render_report(report))
     return report
+
+
+def _headline(cov: dict) -> dict:
+    """Joint and calibrated joint coverage at p = 0.9 and 0.95 against nominal: the
+    share held, n, the binomial standard error at nominal p and whether the share is
+    within 2 points of nominal."""
+    out = {}
+    for meth in ("joint", "calibrated"):
+        for p in (0.9, 0.95):
+            cell = cov["table"].get(meth, {}).get(str(p), {}).get("all")
+            if not cell or cell["coverage"] is None:
+                continue
+            n = cell["n"]
+            out[f"{meth}@{p}"] = {"coverage": cell["coverage"], "n": n,
+                                 "se_at_nominal": (p * (1 - p) / n) ** 0.5,
+                                 "within_2_points": abs(cell["coverage"] - p) <= 0.02}
+    return out
 
 
 def _json_default(o):
@@ -243,7 +262,7 @@ def _run(args: argparse.Namespace) -> int:
     first = next(iter(caches.values())).meta
     cals, names = _calibrations(models, args.calibration)
     settings = {"data": first.get("data"), "split": first.get("split"),
-                "frames": first and len(first["frame_ids"]), "T": first.get("T"),
+                "frames": len(first["frame_ids"]), "T": first.get("T"),
                 "redraw": bool(args.redraw)}
     warnings = _provenance_warnings(cals, names, settings["data"], settings["split"])
     build_report(caches, cals, out, settings, names, max_mc=args.max_mc, seed=args.seed,

@@ -94,6 +94,18 @@ def _coverage(m: dict) -> list[str]:
     return lines + [""]
 
 
+def _headline(m: dict) -> list[str]:
+    out = []
+    for key, h in m.get("coverage_headline", {}).items():
+        meth, p = key.split("@")
+        name = {"joint": "uncalibrated joint", "calibrated": "calibrated joint"}[meth]
+        out.append(f"- {name} hull at p = {p}: {100 * h['coverage']:.1f} % of "
+                   f"{h['n']} true footprints inside (standard error at nominal "
+                   f"{100 * h['se_at_nominal']:.1f} points); within 2 points of nominal: "
+                   f"{'yes' if h['within_2_points'] else 'no'}")
+    return out + [""] if out else []
+
+
 def _rates(m: dict) -> list[str]:
     r = m["rates"]
     rows = []
@@ -145,7 +157,7 @@ def render_report(report: dict) -> str:
                       "histogram of labelled objects")
         lines += _fig(figs["base_angle"], "Heading uncertainty against the difference to the "
                       "nearest base angle (0 or 90 degrees)")
-        lines += ["### Hull coverage", ""] + _coverage(m)
+        lines += ["### Hull coverage", ""] + _headline(m) + _coverage(m)
         lines += _fig(figs["coverage"], "Coverage and area of the hull methods against "
                       "nominal p; the joint hull's coverage curve")
         lines += ["### Misses and false positives", "",
