@@ -12,15 +12,16 @@ from detector.model.anchors import aligned_iou, nearest_bev
 from detector.model.box_coding import encode
 
 __all__ = ["assign_anchors", "assign_rois", "sample_rois", "ANCHOR_IOU", "ROI_FG_IOU",
-           "ROI_BG_IOU"]
+           "ROI_FG_RADIUS", "ROI_BG_IOU"]
 
 # (positive, negative) IoU thresholds per class: car, pedestrian, cyclist. Anchors are
 # 0.64 m apart at the default cells, so an object between two anchor centres overlaps
 # its best anchor by less than at finer strides: the thresholds are lower than
 # SECOND's (0.6/0.45, 0.5/0.35).
 ANCHOR_IOU = ((0.5, 0.35), (0.3, 0.15), (0.35, 0.2))
-ROI_FG_IOU = (0.5, 0.4, 0.4)
-ROI_BG_IOU = 0.25
+ROI_FG_IOU = (0.5, 0.35, 0.4)
+ROI_FG_RADIUS = (0.6, 0.3, 0.4)  # [m]
+ROI_BG_IOU = 0.2
 
 
 def assign_anchors(anchors: torch.Tensor, anchor_cls: torch.Tensor, gt_boxes: torch.Tensor,
@@ -57,18 +58,31 @@ def assign_anchors(anchors: torch.Tensor, anchor_cls: torch.Tensor, gt_boxes: to
 def assign_rois(rois: torch.Tensor, gt_boxes: torch.Tensor, gt_labels: torch.Tensor
                 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Class targets (R,) long (0..2 object, 3 background, -1 ignore) and proposal-relative
-    regression targets (R, 6) for RoIs (R, 5)."""
+    regression targets (R, 6) for RoIs (R, 5).
+
+    A RoI is foreground for its best-overlapping object when the IoU reaches the class's
+    ``ROI_FG_IOU`` or its centre lies within the class's ``ROI_FG_RADIUS`` [m] of the
+    object's centre (IoU alone is too harsh on pedestrians, where a 0.3 m offset halves
+    it); it is ignored up to twice that radius or from ``ROI_BG_IOU``, else background.
+    """
     r = rois.shape[0]
     cls = torch.full((r,), 3, dtype=torch.long, device=rois.device)
     reg = torch.zeros(r, 6, device=rois.device)
     if gt_boxes.shape[0] == 0 or r == 0:
         return cls, reg
     iou = aligned_iou(nearest_bev(rois), nearest_bev(gt_boxes))
-    best, idx = iou.max(1)
+    dist = torch.cdist(rois[:, :2], gt_boxes[:, :2])  # (R, G) centre distances [m]
+    radius = torch.tensor(ROI_FG_RADIUS, device=rois.device)[gt_labels]  # (G,)
+    # match by IoU, or by centre distance where the IoU is low
+    score = torch.maximum(iou, 1.0 - dist / (2 * radius[None, :]))
+    _, idx = score.max(1)
+    best = iou.gather(1, idx[:, None])[:, 0]
+    near = dist.gather(1, idx[:, None])[:, 0]
     lab = gt_labels[idx]
     fg_t = torch.tensor(ROI_FG_IOU, device=rois.device)[lab]
-    fg = best >= fg_t
-    cls[(best >= ROI_BG_IOU) & ~fg] = -1
+    fg = (best >= fg_t) | (near <= radius[idx])
+    ignore = ~fg & ((best >= ROI_BG_IOU) | (near <= 2 * radius[idx]))
+    cls[ignore] = -1
     cls[fg] = lab[fg]
     reg[fg] = encode(gt_boxes[idx[fg]], rois[fg])
     return cls, reg

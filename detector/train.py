@@ -51,6 +51,8 @@ class TrainSettings:
     init : checkpoint to start from (fine-tuning from the baseline).
     repeat : times per epoch a frame is used when it holds a car / pedestrian / cyclist
         (the largest applies; rare classes are seen more often).
+    focus, class_weights : share of crops centred near an object, and the weights by
+        which that object is drawn (car, pedestrian, cyclist).
     """
 
     data: str
@@ -70,6 +72,8 @@ class TrainSettings:
     max_minutes: float = 0.0
     init: str | None = None
     repeat: tuple[int, int, int] = (1, 2, 4)
+    focus: float = 0.7
+    class_weights: tuple[float, float, float] = (1.0, 4.0, 8.0)
     seed: int = 0
     device: str = "cpu"
     threads: int = 1
@@ -116,6 +120,30 @@ def _in_window(boxes: np.ndarray, x0: float, x1: float, y0: float, y1: float) ->
     return (boxes[:, 0] >= x0) & (boxes[:, 0] < x1) & (boxes[:, 1] >= y0) & (boxes[:, 1] < y1)
 
 
+def _crop_origin(boxes: np.ndarray, labels: np.ndarray, spec, st: TrainSettings,
+                 rng: np.random.Generator) -> tuple[int, int]:
+    """Crop corner (row, column) [cells], multiples of 8. With probability
+    ``st.focus`` the crop holds an object drawn with weights ``st.class_weights`` (so
+    rare classes are seen), else it is uniform over the map."""
+    h, w = spec.shape
+    n_r, n_c = (h - st.crop) // 8, (w - st.crop) // 8
+    cell = spec.cell_size
+    inside = _in_window(boxes, spec.x_range[0] + 1, spec.x_range[1] - 1,
+                        spec.y_range[0] + 1, spec.y_range[1] - 1)
+    if inside.any() and rng.random() < st.focus:
+        wts = np.asarray(st.class_weights, dtype=np.float64)[labels] * inside
+        k = int(rng.choice(len(boxes), p=wts / wts.sum()))
+        i = (boxes[k, 0] - spec.x_range[0]) / cell  # the object's cell
+        j = (boxes[k, 1] - spec.y_range[0]) / cell
+        margin = 16  # cells kept between the object centre and the crop edge
+        lo_r, hi_r = max(0, (i - st.crop + margin) / 8), min(n_r, (i - margin) / 8)
+        lo_c, hi_c = max(0, (j - st.crop + margin) / 8), min(n_c, (j - margin) / 8)
+        if lo_r <= hi_r and lo_c <= hi_c:
+            return (8 * int(rng.integers(math.ceil(lo_r), math.floor(hi_r) + 1)),
+                    8 * int(rng.integers(math.ceil(lo_c), math.floor(hi_c) + 1)))
+    return 8 * int(rng.integers(0, n_r + 1)), 8 * int(rng.integers(0, n_c + 1))
+
+
 def _sample(ds, index: int, spec, st: TrainSettings, rng: np.random.Generator):
     from detector.gridmap import build_gridmap
 
@@ -127,8 +155,7 @@ def _sample(ds, index: int, spec, st: TrainSettings, rng: np.random.Generator):
     h, w = spec.shape
     r0 = c0 = 0
     if st.crop and st.crop < min(h, w):
-        r0 = 8 * int(rng.integers(0, (h - st.crop) // 8 + 1))
-        c0 = 8 * int(rng.integers(0, (w - st.crop) // 8 + 1))
+        r0, c0 = _crop_origin(boxes, labels, spec, st, rng)
         grid = grid[:, r0:r0 + st.crop, c0:c0 + st.crop]
     hh, ww = grid.shape[1:]
     cell = spec.cell_size

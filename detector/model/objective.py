@@ -30,6 +30,10 @@ from detector.targets import assign_anchors, assign_rois, sample_rois
 
 __all__ = ["LossTerms", "compute_losses"]
 
+# Head cross-entropy weights: car, pedestrian, cyclist, background (rare classes count
+# more).
+_CLS_WEIGHT = torch.tensor([1.0, 2.0, 2.0, 1.0])
+
 
 @dataclass
 class LossTerms:
@@ -91,10 +95,11 @@ def compute_losses(model: TwoStageDetector, batch: GridBatch, num_rois: int = 12
     out = model.head(model.pool_rois(feats, rois, geo))
     cls_t, reg_t = torch.cat(cls_t), torch.cat(reg_t)
     if cfg.cls_noise_head:
-        head_cls = mc_softmax_ce(out.cls_logits, out.cls_logvar, cls_t,
-                                 generator=generator).mean()
+        w = _CLS_WEIGHT.to(cls_t.device)[cls_t]
+        head_cls = (mc_softmax_ce(out.cls_logits, out.cls_logvar, cls_t, generator=generator)
+                    * w).sum() / w.sum()
     else:
-        head_cls = F.cross_entropy(out.cls_logits, cls_t)
+        head_cls = F.cross_entropy(out.cls_logits, cls_t, weight=_CLS_WEIGHT.to(cls_t.device))
     fg = cls_t < 3
     if fg.any():
         res = out.reg[fg] - reg_t[fg]
