@@ -267,7 +267,9 @@ class CollisionChecker:
         obj = self._prisms.get(code)
         if obj is None:
             s, j = int(self._step_of[code]), int(self._index_of[code])
-            obj = fa.prism_object(self._polys[s][j], layer=s, code=code)
+            # Narrowphase pairs are known already: both prisms sit at z = 0, as in
+            # `collides` (identification offsets in z made GST_INDEP miss overlaps).
+            obj = fa.prism_object(self._polys[s][j])
             self._prisms[code] = obj
         return obj
 
@@ -369,7 +371,18 @@ class CollisionChecker:
                 # Touching counts as meeting; round-off of 1e-12 relative counts too.
                 hit[b:b + _SAT_BLOCK] = meet_many(ego_pad[e], self._hull_pad[c], 1e-12)
         else:
-            hit = np.array([fa.collide(objs[e], self._hull_prism(c))
+            # Ego prisms at z = 0, not the pooled, z-offset fcl.Box objects: python-fcl
+            # 0.7's GST_INDEP solver missed real overlaps of both (0.24 m and 0.64 m
+            # penetrations, found by tests/test_checker.py::test_query_property), while
+            # prisms placed as in `collides` agree with shapely on every tested pair.
+            ego_prisms: dict[int, object] = {}
+
+            def ego_prism(e: int):
+                if e not in ego_prisms:
+                    ego_prisms[e] = fa.prism_object(as_polygon(polys[e], f"{name}[{e}]"))
+                return ego_prisms[e]
+
+            hit = np.array([fa.collide(ego_prism(e), self._hull_prism(c))
                             for c, e in zip(codes.tolist(), slots.tolist())], dtype=bool)
         codes, slots = codes[hit], slots[hit]
         return sorted(zip(slots.tolist(), self._step_of[codes].tolist(),
