@@ -1,7 +1,8 @@
 """Hull benchmark: real coverage and area per method on the test catalogue, and speed.
 
 Run: python benchmarks/bench_hulls.py [--p 0.95] [--n-fresh 20000]
-Prints plain tables; speeds are measured in this run (best of 3), so ratios compare.
+Prints plain tables; speeds are measured in this run (best of repeats, the joint figures
+alternated with each other), so ratios compare.
 """
 
 from __future__ import annotations
@@ -18,6 +19,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from catalogue import CATALOGUE  # noqa: E402
 
 from uncertain_objects import UncertainBoxes, confidence_hulls, sample_footprints  # noqa: E402
+from uncertain_objects.hull import _rings_to_hulls  # noqa: E402
+from uncertain_objects.hull_joint import hull_directions, joint_support  # noqa: E402
+from uncertain_objects.support import polygon_from_support  # noqa: E402
 
 METHODS = ("paper", "joint", "sampled")
 
@@ -81,21 +85,50 @@ def rate(fn, n: int, repeats: int = 3) -> float:
     return n / best
 
 
+def rates_alternating(fns: dict, n: int, repeats: int = 15) -> dict:
+    """Best-of-repeats rates [1/s] of several callables, run in turn so that load on the
+    machine affects them alike: their ratios compare, single figures are noisy."""
+    best = dict.fromkeys(fns, np.inf)
+    for _ in range(repeats):
+        for key, fn in fns.items():
+            t = time.perf_counter()
+            fn()
+            best[key] = min(best[key], time.perf_counter() - t)
+    return {key: n / b for key, b in best.items()}
+
+
+def per_direction_hulls(boxes: UncertainBoxes, p: float):
+    """The joint hulls through the general support path (cos and sin per direction, as
+    coverage_level and the sampled method use it): the reference for the grid path."""
+    psi = hull_directions(boxes.mean)
+    verts = polygon_from_support(psi, joint_support(boxes.mean, boxes.cov,
+                                                    np.full(len(boxes), p), psi))
+    return _rings_to_hulls(verts, p, "joint", [p] * len(boxes))
+
+
 def speed_table() -> None:
-    print("\nSpeed (hulls per second, best of 3, this machine, one process)")
+    print("\nSpeed (hulls per second, best of repeats, this machine, one process)")
     boxes = random_boxes(1000)
     corr = correlated(boxes)
     few = boxes[:50]
     fewer = boxes[:20]
-    joint = rate(lambda: confidence_hulls(boxes, 0.95), 1000)
-    joint_corr = rate(lambda: confidence_hulls(corr, 0.95), 1000)
+    r = rates_alternating({
+        "joint": lambda: confidence_hulls(boxes, 0.95),
+        "joint_corr": lambda: confidence_hulls(corr, 0.95),
+        "reference": lambda: per_direction_hulls(boxes, 0.95),
+    }, 1000)
+    joint, joint_corr = r["joint"], r["joint_corr"]
     paper = rate(lambda: confidence_hulls(few, 0.95, method="paper"), len(few))
     sampled = rate(lambda: confidence_hulls(fewer, 0.95, method="sampled"), len(fewer), 2)
     print(f"{'method':44s} {'hulls/s':>12s}")
     print(f"{'joint, 1000 objects, uncorrelated groups':44s} {joint:12.0f}")
     print(f"{'joint, 1000 objects, x-log l correlated':44s} {joint_corr:12.0f}")
+    print(f"{'joint via per-direction support (reference)':44s} {r['reference']:12.0f}")
     print(f"{'paper, 50 objects, n_samples=10000':44s} {paper:12.1f}")
     print(f"{'sampled, 20 objects, n_samples=4000':44s} {sampled:12.1f}")
+    print(f"joint / 20000 target: {joint / 20_000:.1f}x (uncorrelated), "
+          f"{joint_corr / 20_000:.1f}x (correlated); / 100000 goal: {joint / 100_000:.2f}x")
+    print(f"joint grid path / per-direction reference: {joint / r['reference']:.2f}x")
     print(f"joint / paper speed ratio: {joint / paper:.0f}x (uncorrelated), "
           f"{joint_corr / paper:.0f}x (correlated)")
     print("targets: joint >= 20000 hulls/s (goal 100000), >= 50x paper; sampled >= 20 hulls/s")
@@ -105,8 +138,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--p", type=float, default=0.95)
     parser.add_argument("--n-fresh", type=int, default=20_000)
+    parser.add_argument("--speed-only", action="store_true", help="skip the coverage table")
     args = parser.parse_args()
-    coverage_table(args.p, args.n_fresh)
+    if not args.speed_only:
+        coverage_table(args.p, args.n_fresh)
     speed_table()
 
 

@@ -9,8 +9,19 @@ from hypothesis import strategies as st
 
 from uncertain_objects.boxes import UncertainBox, UncertainBoxes, box_corners
 from uncertain_objects.hull import confidence_hull, confidence_hulls
-from uncertain_objects.hull_joint import ellipse_heading_interval
+from uncertain_objects.hull_joint import (
+    ellipse_heading_interval,
+    hull_directions,
+    joint_sets,
+    joint_vertices,
+)
 from uncertain_objects.sampling import sample_footprints
+from uncertain_objects.support import (
+    polygon_from_grid_support,
+    polygon_from_support,
+    rotating_box_support,
+    rotating_box_support_grid,
+)
 
 LEVELS = [0.5, 0.9, 0.95, 0.99]
 N_SAMPLES = 4000
@@ -198,3 +209,98 @@ def test_hull_is_frame_equivariant():
         d = np.linalg.norm(moved[:, None, :] - expect[None], axis=-1)
         assert len(moved) == len(expect), name
         assert d.min(axis=1).max() < 1e-9 and d.min(axis=0).max() < 1e-9, name
+
+
+# --- the fast vertex path against straightforward references -------------------------
+
+
+def _reference_vertices(box, p, k=64):
+    """One object at a time, the construction as written in the design: normal angles
+    psi with their own cos and sin, support = centre + position spread + the closed-form
+    rotating-box support, lines of consecutive directions intersected."""
+    mean, cov = box.mean[None], box.cov[None]
+    s = joint_sets(mean, cov, np.array([p]))
+    psi = hull_directions(mean, k)
+    c, t = np.cos(psi), np.sin(psi)
+    quad = c * c * cov[:, 0, 0, None] + 2 * c * t * cov[:, 0, 1, None] + t * t * cov[:, 1, 1, None]
+    h = (c * mean[:, 0, None] + t * mean[:, 1, None] + np.sqrt(s["chi2"][:, None] *
+         np.maximum(quad, 0.0)) + rotating_box_support(psi, s["phi_c"], s["delta"],
+                                                         s["l_u"], s["w_u"]))
+    return polygon_from_support(psi, h)[0]
+
+
+def _assert_same_ring(got, ref):
+    scale = max(1.0, float(np.abs(ref).max()))
+    d = np.linalg.norm(got[:, None, :] - ref[None], axis=-1)
+    assert d.min(axis=1).max() <= 1e-9 * scale and d.min(axis=0).max() <= 1e-9 * scale
+
+
+@pytest.mark.parametrize("name", CATALOGUE_NAMES)
+def test_vertices_match_reference_catalogue(name):
+    box = CATALOGUE[name]
+    for p in [0.3, 0.9, 0.99, 0.999999]:
+        batch = joint_vertices(box.mean[None], box.cov[None], p)[0]
+        np.testing.assert_allclose(batch, _reference_vertices(box, p), rtol=0,
+                                   atol=1e-9 * max(1.0, float(np.abs(batch).max())))
+        _assert_same_ring(confidence_hull(box, p).vertices, batch)
+
+
+@settings(max_examples=100, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2 ** 31 - 1), pos_scale=st.floats(0.0, 3.0),
+       ext_scale=st.floats(0.0, 0.6), rot_scale=st.floats(0.0, 0.8),
+       correlated=st.booleans(), zero_mask=st.lists(st.booleans(), min_size=6, max_size=6),
+       p=st.floats(0.01, 0.9999), k=st.sampled_from([8, 16, 64]))
+def test_vertices_match_reference_drawn(seed, pos_scale, ext_scale, rot_scale, correlated,
+                                        zero_mask, p, k):
+    box = _drawn_box(seed, pos_scale, ext_scale, rot_scale, correlated, zero_mask)
+    got = joint_vertices(box.mean[None], box.cov[None], p, k)[0]
+    ref = _reference_vertices(box, p, k)
+    assert np.isfinite(got).all()
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9 * max(1.0, float(np.abs(ref).max())))
+
+
+def test_grid_box_support_against_sampled_headings():
+    # the closed form is the maximum over the heading interval: never below a dense
+    # sample of headings, and above it by no more than the sampling's own gap
+    rng = np.random.default_rng(5)
+    n, k = 40, 64
+    offset = rng.uniform(-1, 1, n)
+    delta = np.concatenate([[0.0, 0.5 * np.pi, 1e-9], rng.uniform(0, 0.5 * np.pi, n - 3)])
+    length, width = rng.uniform(0.1, 10, n), rng.uniform(0.1, 4, n)
+    got = rotating_box_support_grid(k, offset, delta, length, width)
+    alpha = 2 * np.pi * np.arange(k) / k
+    turn = np.linspace(-1.0, 1.0, 4001)
+    for i in range(n):
+        phi = -offset[i] + delta[i] * turn  # headings relative to the grid anchor
+        a = alpha[:, None] - phi[None]
+        sampled = (0.5 * length[i] * np.abs(np.cos(a)) + 0.5 * width[i] * np.abs(np.sin(a))
+                   ).max(axis=1)
+        r = 0.5 * np.hypot(length[i], width[i])
+        assert (got[i] >= sampled - 1e-12 * r).all()
+        assert (got[i] <= sampled + r * (delta[i] / 4000) ** 2 + 1e-12 * r).all()
+
+
+def test_grid_polygon_matches_generic_polygon():
+    rng = np.random.default_rng(6)
+    n, k = 30, 32
+    phi0 = rng.uniform(-np.pi, np.pi, n)
+    centre = rng.uniform(-50, 50, (n, 2))
+    h = rng.uniform(1, 5, (n, k))
+    psi = phi0[:, None] + 2 * np.pi * np.arange(k) / k
+    shift = np.cos(psi) * centre[:, :1] + np.sin(psi) * centre[:, 1:]
+    np.testing.assert_allclose(polygon_from_grid_support(phi0, centre, h),
+                               polygon_from_support(psi, h + shift), rtol=0, atol=1e-11)
+
+
+def test_hull_internals_are_lazy_and_read_only():
+    boxes = UncertainBoxes.from_list([CATALOGUE[n] for n in CATALOGUE_NAMES])
+    hulls = confidence_hulls(boxes, 0.9)
+    for h in hulls:
+        assert "polygon" not in h.__dict__  # not built until asked for
+        assert not h.vertices.flags.writeable
+        with pytest.raises(ValueError):
+            h.vertices[0, 0] = 0.0
+    poly = hulls[0].polygon
+    assert hulls[0].polygon is poly and poly.area == pytest.approx(hulls[0].area)
+    assert hulls[0].level == 0.9 and hulls[0].method == "joint"

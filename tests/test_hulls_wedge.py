@@ -54,3 +54,128 @@ def test_half_width_holds_target_and_is_monotone():
     # zero covariance: a single heading
     _, delta = wedge_half_width(m, np.zeros((50, 2, 2)), np.full(50, 0.05))
     assert (delta == 0).all()
+
+
+# --- the fast solver against straightforward references ------------------------------
+
+_STEP = np.pi / 2.0 ** 32  # the half-width grid of theta
+
+
+def _reference_mass(m, S, theta_c, half):
+    """The wedge mass straight from the definition: the two half-planes' normals in the
+    sensor frame, their statistics by einsum, the bivariate normal orthant."""
+    wide = half > 0.5 * np.pi
+    w = np.where(wide, np.pi - half, half)
+    centre = np.where(wide, theta_c + np.pi, theta_c)
+    a, b = centre - w, centre + w
+    u1 = np.stack([-np.sin(a), np.cos(a)], axis=-1)
+    u2 = np.stack([np.sin(b), -np.cos(b)], axis=-1)
+    m1, m2 = np.einsum("ni,ni->n", u1, m), np.einsum("ni,ni->n", u2, m)
+    s1 = np.sqrt(np.maximum(np.einsum("ni,nij,nj->n", u1, S, u1), 0.0))
+    s2 = np.sqrt(np.maximum(np.einsum("ni,nij,nj->n", u2, S, u2), 0.0))
+    c12 = np.einsum("ni,nij,nj->n", u1, S, u2)
+    edge = -1e-12 * np.hypot(m[:, 0], m[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h1 = np.where(s1 > 1e-300, m1 / s1, np.where(m1 >= edge, 40.0, -40.0))
+        h2 = np.where(s2 > 1e-300, m2 / s2, np.where(m2 >= edge, 40.0, -40.0))
+        rho = np.where((s1 > 1e-300) & (s2 > 1e-300), c12 / (s1 * s2), 0.0)
+    mass = bivariate_normal_cdf(h1, h2, rho)
+    return np.where(wide, 1.0 - mass, mass)
+
+
+def _reference_half_width(m, S, one_minus_p):
+    """32-step bisection over [0, pi] of the reference mass (what the solver must find)."""
+    tc = np.arctan2(m[:, 1], m[:, 0])
+    lo, hi = np.zeros(len(m)), np.full(len(m), np.pi)
+    point = _reference_mass(m, S, tc, lo) >= 1 - one_minus_p
+    for _ in range(32):
+        mid = 0.5 * (lo + hi)
+        good = _reference_mass(m, S, tc, mid) >= 1 - one_minus_p
+        hi, lo = np.where(good, mid, hi), np.where(good, lo, mid)
+    hi = np.where(point, 0.0, hi)
+    return 0.5 * tc, np.where(hi >= np.pi * (1 - 1e-9), 0.5 * np.pi, 0.5 * hi)
+
+
+def _random_heading_pairs(seed, n):
+    rng = np.random.default_rng(seed)
+    m = rng.normal(size=(n, 2)) * rng.uniform(0.05, 1.5, (n, 1))
+    a = rng.normal(size=(n, 2, 2)) * rng.uniform(1e-3, 0.5, (n, 1, 1))
+    S = a @ np.swapaxes(a, 1, 2)
+    S[: n // 8, 1, :] = S[: n // 8, :, 1] = 0.0  # singular
+    # from_pose-like: wrapped-normal moments, axes along and across the mean
+    k = slice(n // 8, n // 2)
+    s = rng.uniform(0.01, 1.2, n)[k]
+    mu = rng.uniform(-np.pi, np.pi, n)[k]
+    aa = -np.expm1(-s ** 2)
+    m[k] = (np.exp(-0.5 * s ** 2) * np.stack([np.cos(mu), np.sin(mu)])).T
+    S[k, 0, 0] = aa * (np.sin(mu) ** 2 + 0.5 * aa * np.cos(2 * mu))
+    S[k, 1, 1] = aa * (np.cos(mu) ** 2 - 0.5 * aa * np.cos(2 * mu))
+    S[k, 0, 1] = S[k, 1, 0] = -0.5 * aa * (1 - aa) * np.sin(2 * mu)
+    return m, S, rng.uniform(1e-6, 0.9, n)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_interval_mass_matches_reference(seed):
+    m, S, _ = _random_heading_pairs(seed, 400)
+    rng = np.random.default_rng(seed + 10)
+    tc = np.arctan2(m[:, 1], m[:, 0]) + rng.normal(0, 0.3, len(m))
+    half = rng.uniform(0, np.pi, len(m))
+    np.testing.assert_allclose(centred_interval_mass(m, S, tc, half),
+                               _reference_mass(m, S, tc, half), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_half_width_matches_bisection_reference(seed):
+    m, S, q = _random_heading_pairs(seed, 300)
+    phi_c, delta = wedge_half_width(m, S, q)
+    ref_c, ref_d = _reference_half_width(m, S, q)
+    np.testing.assert_array_equal(phi_c, ref_c)
+    # the same grid point, up to round-off of the mass moving it by one
+    assert np.abs(delta - ref_d).max() <= 0.5 * _STEP * 1.001
+    full = delta == 0.5 * np.pi
+    mass = _reference_mass(m, S, 2 * phi_c, 2 * delta)
+    assert (full | (mass >= 1 - q - 1e-14)).all()
+    assert not np.isnan(delta).any()
+
+
+def test_mass_bounds_without_owens_t():
+    # 1 - t1 - t2 <= mass <= 1 - t1 - t2 + P(v_r < 0) for half-widths in (0, pi/2]
+    from scipy.special import ndtr
+
+    from uncertain_objects.heading_wedge import _half_plane_stats, _mass, _rotate
+
+    m, S, _ = _random_heading_pairs(7, 500)
+    r = np.hypot(m[:, 0], m[:, 1])
+    _, _, srr, stt, srt = _rotate(m, S, np.arctan2(m[:, 1], m[:, 0]))
+    z = np.zeros(len(m))
+    x = np.random.default_rng(7).uniform(1e-6, 0.5 * np.pi, len(m))
+    h1, h2, _, _ = _half_plane_stats(r, z, srr, stt, srt, -1e-12 * r, x)
+    low = 1 - ndtr(-h1) - ndtr(-h2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        over = np.nan_to_num(ndtr(-r / np.sqrt(srr)), nan=1.0)
+    exact = _mass(r, z, srr, stt, srt, -1e-12 * r, x)
+    assert (low <= exact + 1e-15).all() and (exact <= low + over + 1e-15).all()
+
+
+def test_zero_half_width_has_zero_mass():
+    # the solver's single-heading shortcut: with tangential variance the mass at
+    # half-width 0 is exactly 0, so only objects without it are evaluated there
+    m, S, _ = _random_heading_pairs(3, 200)
+    tc = np.arctan2(m[:, 1], m[:, 0])
+    from uncertain_objects.heading_wedge import _mass, _rotate
+
+    _, _, srr, stt, srt = _rotate(m, S, tc)
+    r = np.hypot(m[:, 0], m[:, 1])
+    z = np.zeros(len(m))
+    mass0 = _mass(r, z, srr, stt, srt, -1e-12 * r, z)
+    assert (mass0[stt > 1e-200] == 0.0).all()
+    assert (mass0[stt <= 0] == 1.0).all()
+
+
+def test_half_width_nested_in_level_against_reference():
+    m, S, _ = _random_heading_pairs(11, 200)
+    prev = np.zeros(len(m))
+    for q in [0.5, 0.1, 0.01, 1e-4, 1e-7]:
+        _, delta = wedge_half_width(m, S, np.full(len(m), q))
+        assert (delta >= prev).all()
+        prev = delta

@@ -93,12 +93,9 @@ class Hull:
     @classmethod
     def _make(cls, vertices: np.ndarray, p: float, method: str, level: float | None) -> Hull:
         """Construct without validation or copy (for fresh vertices built here)."""
-        h = object.__new__(cls)
         vertices.setflags(write=False)
-        object.__setattr__(h, "vertices", vertices)
-        object.__setattr__(h, "p", p)
-        object.__setattr__(h, "method", method)
-        object.__setattr__(h, "level", level)
+        h = object.__new__(cls)
+        h.__dict__.update(vertices=vertices, p=p, method=method, level=level)
         return h
 
     @cached_property
@@ -161,9 +158,21 @@ def _options(method: HullMethod, options: dict) -> dict:
 
 
 def _rings_to_hulls(verts: np.ndarray, p: float, method: str, levels) -> list[Hull]:
+    """Hulls of fresh rings (N, K, 2), dropping repeated vertices. A ring without any
+    is a read-only view of ``verts``; the rest are copies."""
     keep = distinct_vertices(verts)
-    make = Hull._make
-    return [make(v[k], p, method, lev) for v, k, lev in zip(verts, keep, levels)]
+    verts.setflags(write=False)
+    rows = list(verts)
+    for i in np.flatnonzero(~keep.all(axis=1)).tolist():
+        rows[i] = verts[i][keep[i]]
+        rows[i].setflags(write=False)
+    new, cls = object.__new__, Hull
+    out = []
+    for v, lev in zip(rows, levels):
+        h = new(cls)
+        h.__dict__.update(vertices=v, p=p, method=method, level=lev)
+        out.append(h)
+    return out
 
 
 def confidence_hulls(boxes, p: float = 0.95, method: str = "joint", **options) -> list[Hull]:

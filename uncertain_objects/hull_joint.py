@@ -37,11 +37,18 @@ import numpy as np
 from scipy.special import ndtri
 
 from uncertain_objects.heading_wedge import wedge_half_width
-from uncertain_objects.support import directions, polygon_from_support, rotating_box_support
+from uncertain_objects.support import (
+    directions,
+    grid_tables,
+    polygon_from_grid_support,
+    rotating_box_support,
+    rotating_box_support_grid,
+)
 
 MAX_EXTENT = 1e6  # [m] cap on l_u, w_u, so huge log-variances give a finite hull
 ORIGIN_EPS = 1e-12
 DEFAULT_DIRECTIONS = 64
+_BLOCK = 256  # objects per block of the (N, K) stage
 
 
 def active_groups(cov: np.ndarray) -> np.ndarray:
@@ -93,7 +100,7 @@ def joint_sets(mean: np.ndarray, cov: np.ndarray, p: np.ndarray):
     log1m, q6 = split_level(p, active_groups(cov))
     chi2 = -2.0 * log1m
     ext_ind, rot_ind = independent_groups(cov)
-    z = np.where(ext_ind, -ndtri(q6), -ndtri(0.5 * q6))
+    z = -ndtri(np.where(ext_ind, q6, 0.5 * q6))
     sd_l = np.sqrt(np.maximum(cov[:, 2, 2], 0.0))
     sd_w = np.sqrt(np.maximum(cov[:, 3, 3], 0.0))
     cap = np.log(MAX_EXTENT)
@@ -101,12 +108,14 @@ def joint_sets(mean: np.ndarray, cov: np.ndarray, p: np.ndarray):
     w_u = np.exp(np.minimum(mean[:, 3] + z * sd_w, cap))
     m = mean[:, [5, 4]]
     S = cov[:, [5, 4]][:, :, [5, 4]]
-    phi_c, delta = ellipse_heading_interval(m, S, chi2)
-    if rot_ind.any():
-        i = np.flatnonzero(rot_ind)
-        # 1 - p_rot = exp(log1m)
-        phi_w, delta_w = wedge_half_width(m[i], S[i], np.exp(log1m[i]))
-        phi_c[i], delta[i] = phi_w, delta_w
+    phi_c, delta = np.empty(len(mean)), np.empty(len(mean))
+    for sel, exact in ((np.flatnonzero(rot_ind), True), (np.flatnonzero(~rot_ind), False)):
+        if not sel.size:
+            continue
+        if exact:  # 1 - p_rot = exp(log1m)
+            phi_c[sel], delta[sel] = wedge_half_width(m[sel], S[sel], np.exp(log1m[sel]))
+        else:
+            phi_c[sel], delta[sel] = ellipse_heading_interval(m[sel], S[sel], chi2[sel])
     return dict(chi2=chi2, l_u=l_u, w_u=w_u, phi_c=phi_c, delta=delta)
 
 
@@ -124,11 +133,48 @@ def joint_support(mean: np.ndarray, cov: np.ndarray, p: np.ndarray, psi: np.ndar
 
 def hull_directions(mean: np.ndarray, n_directions: int = DEFAULT_DIRECTIONS) -> np.ndarray:
     """The joint hull's normal angles (N, K), anchored at the mean heading."""
-    return directions(0.5 * np.arctan2(mean[:, 4], mean[:, 5]), n_directions)
+    return directions(mean_heading(mean), n_directions)
+
+
+def mean_heading(mean: np.ndarray) -> np.ndarray:
+    """The mean heading ``atan2(sin 2phi, cos 2phi) / 2`` (N,) [rad]: the grid anchor."""
+    return 0.5 * np.arctan2(mean[:, 4], mean[:, 5])
 
 
 def joint_vertices(mean: np.ndarray, cov: np.ndarray, p, n_directions: int = DEFAULT_DIRECTIONS):
-    """Vertices (N, K, 2) of the joint hulls at level(s) p (scalar or (N,))."""
+    """Vertices (N, K, 2) of the joint hulls at level(s) p (scalar or (N,)).
+
+    The polygon of :func:`joint_support` on :func:`hull_directions`, computed in each
+    object's frame turned by the mean heading about the mean position: the grid's
+    sines and cosines are shared, the position term is the rotated x-y covariance's
+    quadratic form, and no angle is evaluated per direction.
+    """
+    if n_directions < 8 or n_directions % 4:
+        raise ValueError(f"n_directions must be a multiple of 4 and >= 8, got "
+                         f"{n_directions!r}")
     p = np.broadcast_to(np.asarray(p, dtype=np.float64), (mean.shape[0],))
-    psi = hull_directions(mean, n_directions)
-    return polygon_from_support(psi, joint_support(mean, cov, p, psi))
+    s = joint_sets(mean, cov, p)
+    phi0 = mean_heading(mean)
+    c, t = grid_tables(n_directions)
+    # x-y covariance in the turned frame, times chi2: n' Sigma n for n = (c, t)
+    c0, s0 = np.cos(phi0), np.sin(phi0)
+    sxx, sxy, syy = cov[:, 0, 0], cov[:, 0, 1], cov[:, 1, 1]
+    cc, ss, cs = c0 * c0, s0 * s0, c0 * s0
+    chi2 = s["chi2"]
+    a_xx = chi2 * (cc * sxx + 2.0 * cs * sxy + ss * syy)
+    a_yy = chi2 * (ss * sxx - 2.0 * cs * sxy + cc * syy)
+    a_xy = chi2 * (cs * (syy - sxx) + (cc - ss) * sxy)
+    offset = phi0 - s["phi_c"]
+    out = np.empty((len(mean), n_directions, 2))
+    # in blocks of objects: the (block, K) temporaries stay small and in cache
+    for i in range(0, len(mean), _BLOCK):
+        b = slice(i, i + _BLOCK)
+        quad = np.multiply.outer(a_xx[b], c * c)
+        quad += np.multiply.outer(2.0 * a_xy[b], c * t)
+        quad += np.multiply.outer(a_yy[b], t * t)
+        np.maximum(quad, 0.0, out=quad)
+        h = np.sqrt(quad, out=quad)
+        h += rotating_box_support_grid(n_directions, offset[b], s["delta"][b], s["l_u"][b],
+                                       s["w_u"][b])
+        polygon_from_grid_support(phi0[b], mean[b, :2], h, out=out[b])
+    return out

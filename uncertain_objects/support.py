@@ -4,6 +4,8 @@ polygons from support values, convex hulls, point-in-polygon tests. Sensor frame
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 # Relative tolerance of containment tests (times the polygon's size scale).
@@ -48,6 +50,94 @@ def rotating_box_support(psi, phi_c, delta, length, width) -> np.ndarray:
     return np.where(peak, r, ends)
 
 
+@lru_cache(maxsize=32)
+def grid_tables(k: int) -> tuple[np.ndarray, np.ndarray]:
+    """``cos`` and ``sin`` (k,) of the grid angles ``2 pi j / k`` relative to the anchor,
+    exact at the quarter turns (k a multiple of 4), read-only."""
+    a = (2 * np.pi / k) * np.arange(k)
+    c, s = np.cos(a), np.sin(a)
+    q = k // 4
+    c[[0, q, 2 * q, 3 * q]] = [1.0, 0.0, -1.0, 0.0]
+    s[[0, q, 2 * q, 3 * q]] = [0.0, 1.0, 0.0, -1.0]
+    c.setflags(write=False)
+    s.setflags(write=False)
+    return c, s
+
+
+def _turned(c, s, ang_c, ang_s):
+    """``cos`` and ``sin`` (N, k) of grid angle plus an angle per object given by its
+    cosine and sine (N,), by the addition theorem (no transcendental per element)."""
+    cos = np.multiply.outer(ang_c, c)
+    cos -= np.multiply.outer(ang_s, s)
+    sin = np.multiply.outer(ang_c, s)
+    sin += np.multiply.outer(ang_s, c)
+    return cos, sin
+
+
+def rotating_box_support_grid(k: int, offset, delta, length, width) -> np.ndarray:
+    """:func:`rotating_box_support` on the grid ``psi = phi0 + 2 pi j / k`` (N, k), with
+    ``offset = phi0 - phi_c`` (N,): the same closed form, its angles by the addition
+    theorem from per-object sines and cosines."""
+    c, s = grid_tables(k)
+    hl, hw = 0.5 * length, 0.5 * width
+    r = np.hypot(hl, hw)
+    gam = np.arctan2(hw, hl)  # the corner's angle from the box axis
+    cd = np.cos(delta)
+    # a corner peaks in the interval: |cos(a -+ gamma)| >= cos(delta), a = grid + offset
+    peak = None
+    for g in (-gam, gam):
+        ang = offset + g
+        t = np.multiply.outer(np.cos(ang), c)
+        t -= np.multiply.outer(np.sin(ang), s)
+        np.abs(t, out=t)
+        hit = t >= cd[:, None]
+        peak = hit if peak is None else np.logical_or(peak, hit, out=peak)
+    # else the box's own support at the two ends a -+ delta
+    ends = None
+    for e in (offset - delta, offset + delta):
+        ce, se = np.cos(e), np.sin(e)
+        u = np.multiply.outer(hl * ce, c)
+        u -= np.multiply.outer(hl * se, s)
+        np.abs(u, out=u)
+        v = np.multiply.outer(hw * ce, s)
+        v += np.multiply.outer(hw * se, c)
+        np.abs(v, out=v)
+        u += v
+        ends = u if ends is None else np.maximum(ends, u, out=ends)
+    np.copyto(ends, np.broadcast_to(r[:, None], ends.shape), where=peak)
+    return ends
+
+
+def polygon_from_grid_support(phi0, centre, h: np.ndarray, out=None) -> np.ndarray:
+    """Vertices (N, k, 2) of the intersection of the half-planes
+    ``n(psi_j) . (x - centre) <= h_j`` on the grid ``psi = phi0 + 2 pi j / k``.
+
+    The same construction as :func:`polygon_from_support`, solved in the frame turned
+    by phi0 about the centre (N, 2) and turned back, so the grid's sines and cosines are
+    shared by all objects. Counter-clockwise. ``out``: an (N, k, 2) array to fill.
+    """
+    n, k = h.shape
+    c, s = grid_tables(k)
+    c1, s1 = np.roll(c, -1), np.roll(s, -1)
+    det = c * s1 - s * c1
+    h1 = np.roll(h, -1, axis=1)
+    xl = h * (s1 / det)
+    xl -= h1 * (s / det)
+    yl = h1 * (c / det)
+    yl -= h * (c1 / det)
+    c0, s0 = np.cos(phi0)[:, None], np.sin(phi0)[:, None]
+    if out is None:
+        out = np.empty((n, k, 2))
+    x, y = out[:, :, 0], out[:, :, 1]
+    np.multiply(c0, xl, out=x)
+    x -= s0 * yl
+    x += centre[:, 0, None]
+    np.multiply(s0, xl, out=y)
+    y += c0 * yl
+    y += centre[:, 1, None]
+    return out
+
+
 def polygon_from_support(psi: np.ndarray, h: np.ndarray) -> np.ndarray:
     """Vertices (N, K, 2) of the intersection of half-planes ``n(psi_j) . x <= h_j``.
 
@@ -68,9 +158,18 @@ def distinct_vertices(v: np.ndarray) -> np.ndarray:
     """Mask (N, K) of the vertices of closed rings (N, K, 2) that differ from their
     predecessor by more than ``1e-12`` times the ring's size (the rest are the repeated
     vertices of zero-length support-polygon edges)."""
-    scale = np.maximum(np.abs(v).max(axis=(1, 2)), 1.0)
-    d = np.abs(v - np.roll(v, 1, axis=1)).max(axis=2)
-    keep = d > 1e-12 * scale[:, None]
+    scale = np.maximum(np.maximum(v.max(axis=(1, 2)), -v.min(axis=(1, 2))), 1.0)
+    x, y = v[:, :, 0], v[:, :, 1]
+    d = np.empty(x.shape)
+    np.subtract(x[:, 1:], x[:, :-1], out=d[:, 1:])
+    np.subtract(x[:, :1], x[:, -1:], out=d[:, :1])
+    np.abs(d, out=d)
+    e = np.empty(y.shape)
+    np.subtract(y[:, 1:], y[:, :-1], out=e[:, 1:])
+    np.subtract(y[:, :1], y[:, -1:], out=e[:, :1])
+    np.abs(e, out=e)
+    np.maximum(d, e, out=d)
+    keep = d > (1e-12 * scale)[:, None]
     keep[~keep.any(axis=1), 0] = True
     return keep
 
