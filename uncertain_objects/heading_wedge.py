@@ -146,7 +146,11 @@ def wedge_half_width(m: np.ndarray, S: np.ndarray, one_minus_p: np.ndarray):
     once its step falls far below the grid spacing. The result is snapped to the grid
     and checked on both neighbours, the only evaluations the guarantee rests on;
     objects that fail the check move one grid point and are checked again, and any
-    still failing fall back to bisection.
+    still failing fall back to bisection. Where ``P(v_r < 0) <= 1e-15`` (the radial
+    component almost surely positive) the check uses the mass's bounds from the two
+    half-plane tails, ``1 - t1 - t2 <= mass <= 1 - t1 - t2 + P(v_r < 0)``, without Owen's
+    T: the lower bound must reach the target at the grid point, the upper bound must
+    fall short one below; the exact mass decides wherever the bounds do not.
     """
     n = len(m)
     theta_c = np.arctan2(m[:, 1], m[:, 0])
@@ -192,11 +196,14 @@ def wedge_half_width(m: np.ndarray, S: np.ndarray, one_minus_p: np.ndarray):
     if maybe.size:
         point[maybe] = f(maybe, np.zeros(maybe.size)) >= 0
     z_target = -ndtri(0.5 * one_minus_p)
-    # start: each tail of the ratio t / R (tangential over radial component) at its
-    # normal approximation, tan x = z sd_t / sqrt(r^2 - z^2 var_r)
-    zt = z_target * np.sqrt(np.maximum(stt, 0.0))
-    x0 = np.arctan2(zt, np.sqrt(np.maximum(r * r - z_target * z_target * srr, 0.0)))
-    x0 = np.clip(x0, 1e-9, np.pi * (1 - 1e-9))
+    # start: each half-plane statistic's tail at q / 2 (the tails' overlap neglected),
+    # r sin x = z sd(U_k), a quadratic in tan x for either side; the mean of the two
+    # angles (without correlation: tan x = z sd_t / sqrt(r^2 - z^2 var_r))
+    z2 = z_target * z_target
+    quad_a = r * r - z2 * srr
+    disc = np.sqrt(np.maximum(z2 * z2 * srt * srt + quad_a * z2 * stt, 0.0))
+    x0 = 0.5 * (np.arctan2(disc + z2 * srt, quad_a) + np.arctan2(disc - z2 * srt, quad_a))
+    x0 = np.clip(np.where(quad_a > 0, x0, 0.5 * np.pi), 1e-9, np.pi * (1 - 1e-9))
 
     def check(i, jj):
         """Whether grid point jj surely holds the target and the one below surely falls
@@ -210,12 +217,14 @@ def wedge_half_width(m: np.ndarray, S: np.ndarray, one_minus_p: np.ndarray):
 
     hi = np.zeros(n)
     todo = np.flatnonzero(~point)
-    # the start is often within the grid cell already: check it before iterating
+    # Where the radial and tangential components are uncorrelated and the bounds are
+    # tight, the start is the root of the lower bound itself: check it before iterating.
     j = np.maximum(np.ceil(x0 / step), 0.0)
-    if todo.size:
-        ok, _, _ = check(todo, j[todo])
-        hi[todo[ok]] = j[todo[ok]] * step
-        todo = todo[~ok]
+    first = todo[tight[todo] & (np.abs(srt[todo]) <= 1e-12 * np.sqrt(srr[todo] * stt[todo]))]
+    if first.size:
+        ok, _, _ = check(first, j[first])
+        hi[first[ok]] = j[first[ok]] * step
+        todo = np.setdiff1d(todo, first[ok], assume_unique=True)
     if todo.size:
         j[todo] = np.maximum(np.ceil(_newton(todo, x0[todo], f_bounds, z_target, one_minus_p,
                                              step, r, srr, stt, srt) / step), 0.0)
@@ -265,7 +274,7 @@ def _newton(idx, x, f_bounds, z_target, one_minus_p, step, r, srr, stt, srt):
                 sec = x - g * (x - x_prev) / (g - g_prev)
                 nxt = np.where(np.isfinite(nxt) & (dg > 0), nxt, sec)
         # converged: the step is far below the grid spacing (x is kept as it is)
-        done = (np.abs(nxt - x) < 1e-3 * step) | (hi_b - lo_b < 1e-3 * step)
+        done = (np.abs(nxt - x) < 1e-2 * step) | (hi_b - lo_b < 1e-2 * step)
         bad = ~np.isfinite(nxt) | (nxt <= lo_b) | (nxt >= hi_b)
         nxt = np.where(done, x, np.where(bad, 0.5 * (lo_b + hi_b), nxt))
         best[pos_in] = nxt

@@ -19,7 +19,9 @@ bisection over p is valid:
   no special case); the origin inside, or within ``1e-12`` relative, gives every
   rotation. When the heading pair is uncorrelated with every other parameter, the
   exact interval of the projected normal centred on the mean angle (its mass from the
-  bivariate normal CDF of the wedge, via Owen's T, solved by bisection) is used.
+  bivariate normal CDF of the wedge, via Owen's T; the smallest point of a fine grid
+  that holds the target, found by Newton's method and verified on the grid, see
+  :func:`~uncertain_objects.heading_wedge.wedge_half_width`) is used.
 
 All sets are symmetric and convex about the mean except the one-sided and wedge sets,
 which are used only for groups independent of the rest; by the Gaussian correlation
@@ -28,7 +30,10 @@ joint one for any covariance. The hull is the Minkowski sum of the position elli
 the union of the ``l_u x w_u`` box over the heading interval, circumscribed by the
 half-planes of its support function in K directions anchored at the mean heading (the
 box's face normals among them, so zero variance gives the box itself). Circumscribing
-only adds area, so coverage is kept.
+only adds area, so coverage is kept. The directions are evenly spaced from the anchor,
+so :func:`joint_vertices` works in each object's frame turned by the mean heading, with
+the grid's sines and cosines shared by all objects (the same support values as
+:func:`joint_support`, to round-off).
 """
 
 from __future__ import annotations
