@@ -24,7 +24,7 @@ import numpy as np
 
 from uncertain_objects._validate import check_finite, check_probability
 from uncertain_objects.boxes import UncertainBox, UncertainBoxes
-from uncertain_objects.hull_joint import DEFAULT_DIRECTIONS, joint_vertices
+from uncertain_objects.hull_joint import DEFAULT_DIRECTIONS, joint_rings, joint_vertices
 from uncertain_objects.support import distinct_vertices, points_in_convex, polygon_area
 
 
@@ -157,10 +157,12 @@ def _options(method: HullMethod, options: dict) -> dict:
     return {**allowed, **options}
 
 
-def _rings_to_hulls(verts: np.ndarray, p: float, method: str, levels) -> list[Hull]:
-    """Hulls of fresh rings (N, K, 2), dropping repeated vertices. A ring without any
-    is a read-only view of ``verts``; the rest are copies."""
-    keep = distinct_vertices(verts)
+def _rings_to_hulls(verts: np.ndarray, p: float, method: str, levels, keep=None) -> list[Hull]:
+    """Hulls of fresh rings (N, K, 2), dropping repeated vertices (``keep``: their
+    :func:`distinct_vertices` mask, if known). A ring without any is a read-only view of
+    ``verts``; the rest are copies."""
+    if keep is None:
+        keep = distinct_vertices(verts)
     verts.setflags(write=False)
     rows = list(verts)
     for i in np.flatnonzero(~keep.all(axis=1)).tolist():
@@ -168,10 +170,12 @@ def _rings_to_hulls(verts: np.ndarray, p: float, method: str, levels) -> list[Hu
         rows[i].setflags(write=False)
     new, cls = object.__new__, Hull
     out = []
+    append = out.append
     for v, lev in zip(rows, levels):
         h = new(cls)
-        h.__dict__.update(vertices=v, p=p, method=method, level=lev)
-        out.append(h)
+        d = h.__dict__
+        d["vertices"], d["p"], d["method"], d["level"] = v, p, method, lev
+        append(h)
     return out
 
 
@@ -207,8 +211,8 @@ def confidence_hulls(boxes, p: float = 0.95, method: str = "joint", **options) -
     if len(bs) == 0:
         return []
     if m is HullMethod.JOINT:
-        verts = joint_vertices(bs.mean, bs.cov, p, _n_directions(opts["n_directions"]))
-        return _rings_to_hulls(verts, p, m.value, [p] * len(bs))
+        verts, keep = joint_rings(bs.mean, bs.cov, p, _n_directions(opts["n_directions"]))
+        return _rings_to_hulls(verts, p, m.value, [p] * len(bs), keep)
     if m is HullMethod.PAPER:
         from uncertain_objects.hull_paper import paper_vertices
 

@@ -44,8 +44,9 @@ from scipy.special import ndtri
 from uncertain_objects.heading_wedge import wedge_half_width
 from uncertain_objects.support import (
     directions,
+    distinct_xy,
+    grid_polygon_xy,
     grid_tables,
-    polygon_from_grid_support,
     rotating_box_support,
     rotating_box_support_grid,
 )
@@ -154,6 +155,14 @@ def joint_vertices(mean: np.ndarray, cov: np.ndarray, p, n_directions: int = DEF
     sines and cosines are shared, the position term is the rotated x-y covariance's
     quadratic form, and no angle is evaluated per direction.
     """
+    return joint_rings(mean, cov, p, n_directions, distinct=False)[0]
+
+
+def joint_rings(mean: np.ndarray, cov: np.ndarray, p, n_directions: int = DEFAULT_DIRECTIONS,
+                distinct: bool = True):
+    """:func:`joint_vertices` (N, K, 2) and, with ``distinct``, the mask (N, K) of
+    :func:`~uncertain_objects.support.distinct_vertices` (else None), computed block by
+    block while the vertices are at hand."""
     if n_directions < 8 or n_directions % 4:
         raise ValueError(f"n_directions must be a multiple of 4 and >= 8, got "
                          f"{n_directions!r}")
@@ -171,6 +180,7 @@ def joint_vertices(mean: np.ndarray, cov: np.ndarray, p, n_directions: int = DEF
     a_xy = chi2 * (cs * (syy - sxx) + (cc - ss) * sxy)
     offset = phi0 - s["phi_c"]
     out = np.empty((len(mean), n_directions, 2))
+    keep = np.empty((len(mean), n_directions), dtype=bool) if distinct else None
     # in blocks of objects: the (block, K) temporaries stay small and in cache
     for i in range(0, len(mean), _BLOCK):
         b = slice(i, i + _BLOCK)
@@ -181,5 +191,8 @@ def joint_vertices(mean: np.ndarray, cov: np.ndarray, p, n_directions: int = DEF
         h = np.sqrt(quad, out=quad)
         h += rotating_box_support_grid(n_directions, offset[b], s["delta"][b], s["l_u"][b],
                                        s["w_u"][b])
-        polygon_from_grid_support(phi0[b], mean[b, :2], h, out=out[b])
-    return out
+        x, y = grid_polygon_xy(phi0[b], mean[b, :2], h)
+        out[b, :, 0], out[b, :, 1] = x, y
+        if distinct:
+            keep[b] = distinct_xy(x, y)
+    return out, keep

@@ -64,14 +64,14 @@ def grid_tables(k: int) -> tuple[np.ndarray, np.ndarray]:
     return c, s
 
 
-def _turned(c, s, ang_c, ang_s):
-    """``cos`` and ``sin`` (N, k) of grid angle plus an angle per object given by its
-    cosine and sine (N,), by the addition theorem (no transcendental per element)."""
-    cos = np.multiply.outer(ang_c, c)
-    cos -= np.multiply.outer(ang_s, s)
-    sin = np.multiply.outer(ang_c, s)
-    sin += np.multiply.outer(ang_s, c)
-    return cos, sin
+@lru_cache(maxsize=32)
+def _grid_line_tables(k: int):
+    """Coefficients (k,) of the intersection of grid lines j and j + 1 in the anchor's
+    frame: ``x = h_j a_x - h_{j+1} b_x``, ``y = h_{j+1} a_y - h_j b_y``."""
+    c, s = grid_tables(k)
+    c1, s1 = np.roll(c, -1), np.roll(s, -1)
+    det = c * s1 - s * c1
+    return s1 / det, s / det, c / det, c1 / det
 
 
 def rotating_box_support_grid(k: int, offset, delta, length, width) -> np.ndarray:
@@ -108,34 +108,35 @@ def rotating_box_support_grid(k: int, offset, delta, length, width) -> np.ndarra
     return ends
 
 
-def polygon_from_grid_support(phi0, centre, h: np.ndarray, out=None) -> np.ndarray:
+def polygon_from_grid_support(phi0, centre, h: np.ndarray) -> np.ndarray:
     """Vertices (N, k, 2) of the intersection of the half-planes
     ``n(psi_j) . (x - centre) <= h_j`` on the grid ``psi = phi0 + 2 pi j / k``.
 
     The same construction as :func:`polygon_from_support`, solved in the frame turned
     by phi0 about the centre (N, 2) and turned back, so the grid's sines and cosines are
-    shared by all objects. Counter-clockwise. ``out``: an (N, k, 2) array to fill.
+    shared by all objects. Counter-clockwise.
     """
-    n, k = h.shape
-    c, s = grid_tables(k)
-    c1, s1 = np.roll(c, -1), np.roll(s, -1)
-    det = c * s1 - s * c1
-    h1 = np.roll(h, -1, axis=1)
-    xl = h * (s1 / det)
-    xl -= h1 * (s / det)
-    yl = h1 * (c / det)
-    yl -= h * (c1 / det)
+    return np.stack(grid_polygon_xy(phi0, centre, h), axis=-1)
+
+
+def grid_polygon_xy(phi0, centre, h: np.ndarray):
+    """:func:`polygon_from_grid_support` as the vertices' coordinates x, y (N, k)."""
+    a_x, b_x, a_y, b_y = _grid_line_tables(h.shape[1])
+    h1 = np.empty(h.shape)
+    h1[:, :-1] = h[:, 1:]
+    h1[:, -1] = h[:, 0]
+    xl = h * a_x
+    xl -= h1 * b_x
+    yl = np.multiply(h1, a_y, out=h1)
+    yl -= h * b_y
     c0, s0 = np.cos(phi0)[:, None], np.sin(phi0)[:, None]
-    if out is None:
-        out = np.empty((n, k, 2))
-    x, y = out[:, :, 0], out[:, :, 1]
-    np.multiply(c0, xl, out=x)
+    x = c0 * xl
     x -= s0 * yl
     x += centre[:, 0, None]
-    np.multiply(s0, xl, out=y)
+    y = np.multiply(s0, xl, out=xl)
     y += c0 * yl
     y += centre[:, 1, None]
-    return out
+    return x, y
 
 
 def polygon_from_support(psi: np.ndarray, h: np.ndarray) -> np.ndarray:
@@ -158,8 +159,12 @@ def distinct_vertices(v: np.ndarray) -> np.ndarray:
     """Mask (N, K) of the vertices of closed rings (N, K, 2) that differ from their
     predecessor by more than ``1e-12`` times the ring's size (the rest are the repeated
     vertices of zero-length support-polygon edges)."""
-    scale = np.maximum(np.maximum(v.max(axis=(1, 2)), -v.min(axis=(1, 2))), 1.0)
-    x, y = v[:, :, 0], v[:, :, 1]
+    return distinct_xy(v[:, :, 0], v[:, :, 1])
+
+
+def distinct_xy(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """:func:`distinct_vertices` of rings given by their coordinates x, y (N, K)."""
+    scale = np.maximum(np.maximum(np.abs(x).max(axis=1), np.abs(y).max(axis=1)), 1.0)
     d = np.empty(x.shape)
     np.subtract(x[:, 1:], x[:, :-1], out=d[:, 1:])
     np.subtract(x[:, :1], x[:, -1:], out=d[:, :1])
