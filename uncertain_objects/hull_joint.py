@@ -181,7 +181,11 @@ def joint_rings(mean: np.ndarray, cov: np.ndarray, p, n_directions: int = DEFAUL
     offset = phi0 - s["phi_c"]
     out = np.empty((len(mean), n_directions, 2))
     keep = np.empty((len(mean), n_directions), dtype=bool) if distinct else None
-    # in blocks of objects: the (block, K) temporaries stay small and in cache
+    # Both sets are centrally symmetric, so is the support (h(psi + pi) = h(psi)): the
+    # first half of the directions gives the ring. In blocks of objects, so that the
+    # (block, K) temporaries stay small and in cache.
+    half = n_directions // 2
+    c, t = c[:half], t[:half]
     for i in range(0, len(mean), _BLOCK):
         b = slice(i, i + _BLOCK)
         quad = np.multiply.outer(a_xx[b], c * c)
@@ -190,8 +194,8 @@ def joint_rings(mean: np.ndarray, cov: np.ndarray, p, n_directions: int = DEFAUL
         np.maximum(quad, 0.0, out=quad)
         h = np.sqrt(quad, out=quad)
         h += rotating_box_support_grid(n_directions, offset[b], s["delta"][b], s["l_u"][b],
-                                       s["w_u"][b])
-        x, y = grid_polygon_xy(phi0[b], mean[b, :2], h)
+                                       s["w_u"][b], count=half)
+        x, y = grid_polygon_xy(phi0[b], mean[b, :2], h, symmetric=True)
         out[b, :, 0], out[b, :, 1] = x, y
         if distinct:
             keep[b] = distinct_xy(x, y)

@@ -74,11 +74,15 @@ def _grid_line_tables(k: int):
     return s1 / det, s / det, c / det, c1 / det
 
 
-def rotating_box_support_grid(k: int, offset, delta, length, width) -> np.ndarray:
+def rotating_box_support_grid(k: int, offset, delta, length, width,
+                              count: int | None = None) -> np.ndarray:
     """:func:`rotating_box_support` on the grid ``psi = phi0 + 2 pi j / k`` (N, k), with
     ``offset = phi0 - phi_c`` (N,): the same closed form, its angles by the addition
-    theorem from per-object sines and cosines."""
+    theorem from per-object sines and cosines. ``count``: only the first count
+    directions (N, count)."""
     c, s = grid_tables(k)
+    if count is not None:
+        c, s = c[:count], s[:count]
     hl, hw = 0.5 * length, 0.5 * width
     r = np.hypot(hl, hw)
     gam = np.arctan2(hw, hl)  # the corner's angle from the box axis
@@ -119,23 +123,38 @@ def polygon_from_grid_support(phi0, centre, h: np.ndarray) -> np.ndarray:
     return np.stack(grid_polygon_xy(phi0, centre, h), axis=-1)
 
 
-def grid_polygon_xy(phi0, centre, h: np.ndarray):
-    """:func:`polygon_from_grid_support` as the vertices' coordinates x, y (N, k)."""
-    a_x, b_x, a_y, b_y = _grid_line_tables(h.shape[1])
+def grid_polygon_xy(phi0, centre, h: np.ndarray, symmetric: bool = False):
+    """:func:`polygon_from_grid_support` as the vertices' coordinates x, y (N, k).
+
+    With ``symmetric``, h (N, k / 2) is the first half of a centrally symmetric support
+    (``h_{j + k/2} = h_j``): the ring is then symmetric about the centre, vertex
+    ``j + k/2`` the reflection of vertex j, and only half of it is solved.
+    """
+    m = h.shape[1]
+    k = 2 * m if symmetric else m
+    a_x, b_x, a_y, b_y = (t[:m] for t in _grid_line_tables(k))
     h1 = np.empty(h.shape)
     h1[:, :-1] = h[:, 1:]
-    h1[:, -1] = h[:, 0]
+    h1[:, -1] = h[:, 0]  # with symmetric: h_{k/2} = h_0
     xl = h * a_x
     xl -= h1 * b_x
     yl = np.multiply(h1, a_y, out=h1)
     yl -= h * b_y
     c0, s0 = np.cos(phi0)[:, None], np.sin(phi0)[:, None]
-    x = c0 * xl
-    x -= s0 * yl
-    x += centre[:, 0, None]
-    y = np.multiply(s0, xl, out=xl)
-    y += c0 * yl
-    y += centre[:, 1, None]
+    rx = c0 * xl
+    rx -= s0 * yl
+    ry = np.multiply(s0, xl, out=xl)
+    ry += c0 * yl
+    cx, cy = centre[:, 0, None], centre[:, 1, None]
+    if not symmetric:
+        rx += cx
+        ry += cy
+        return rx, ry
+    x, y = np.empty((len(h), k)), np.empty((len(h), k))
+    np.add(cx, rx, out=x[:, :m])
+    np.subtract(cx, rx, out=x[:, m:])
+    np.add(cy, ry, out=y[:, :m])
+    np.subtract(cy, ry, out=y[:, m:])
     return x, y
 
 
