@@ -17,6 +17,7 @@ from uncertain_objects.hull_joint import (
 )
 from uncertain_objects.sampling import sample_footprints
 from uncertain_objects.support import (
+    grid_polygon_xy,
     polygon_from_grid_support,
     polygon_from_support,
     rotating_box_support,
@@ -304,3 +305,25 @@ def test_hull_internals_are_lazy_and_read_only():
     poly = hulls[0].polygon
     assert hulls[0].polygon is poly and poly.area == pytest.approx(hulls[0].area)
     assert hulls[0].level == 0.9 and hulls[0].method == "joint"
+
+
+def test_symmetric_half_ring_is_the_full_ring():
+    # a centrally symmetric support given by its first half gives the same ring
+    rng = np.random.default_rng(8)
+    n, k = 20, 64
+    phi0 = rng.uniform(-np.pi, np.pi, n)
+    centre = rng.uniform(-50, 50, (n, 2))
+    half = rng.uniform(1, 5, (n, k // 2))
+    full = np.concatenate([half, half], axis=1)
+    x, y = grid_polygon_xy(phi0, centre, half, symmetric=True)
+    xf, yf = grid_polygon_xy(phi0, centre, full)
+    np.testing.assert_allclose(x, xf, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(y, yf, rtol=0, atol=1e-11)
+    # and the grid box support is pi-periodic, so its first half is all it takes
+    offset, delta = rng.uniform(-1, 1, n), rng.uniform(0, 1.5, n)
+    length, width = rng.uniform(0.5, 8, n), rng.uniform(0.5, 3, n)
+    box = rotating_box_support_grid(k, offset, delta, length, width)
+    np.testing.assert_allclose(box[:, k // 2:], box[:, :k // 2], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(
+        rotating_box_support_grid(k, offset, delta, length, width, count=k // 2),
+        box[:, :k // 2])
