@@ -13,7 +13,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from detector.model.anchors import aligned_iou, make_anchors, nearest_bev
+from detector.model.anchors import NUM_ANCHORS, aligned_iou, make_anchors, nearest_bev
 from detector.model.backbone import FEATURE_STRIDE, Backbone
 from detector.model.box_coding import decode, params_to_boxes
 from detector.model.configs import DetectorConfig, get_config
@@ -21,7 +21,10 @@ from detector.model.head import Head, HeadOutput
 from detector.model.roi_pool import rotated_roi_pool
 from detector.model.rpn import RPN, RPNOutput
 
-__all__ = ["TwoStageDetector", "GridGeometry", "GridBatch", "nms_aligned"]
+__all__ = ["TwoStageDetector", "GridGeometry", "GridBatch", "nms_aligned", "PROPOSAL_SHARE"]
+
+# Share of the proposals given to car, pedestrian and cyclist anchors.
+PROPOSAL_SHARE = (0.5, 0.3, 0.2)
 
 
 @dataclass(frozen=True)
@@ -128,18 +131,34 @@ class TwoStageDetector(nn.Module):
 
     def propose(self, rpn: RPNOutput, anchors: torch.Tensor, num: int, pre_nms: int
                 ) -> list[tuple[torch.Tensor, torch.Tensor]]:
-        """Top proposals per frame: list of (boxes (R, 5) canonical, objectness (R,))."""
+        """Top proposals per frame: list of (boxes (R, 5) canonical, objectness (R,)).
+
+        Each class's anchors compete only among themselves, with a share
+        ``PROPOSAL_SHARE`` of ``pre_nms`` and of ``num``: otherwise the many confident
+        car anchors crowd pedestrians and cyclists out of the top proposals.
+        """
+        n_cls = len(PROPOSAL_SHARE)
+        per_cls = NUM_ANCHORS // n_cls
         out = []
         with torch.no_grad():
             for b in range(rpn.obj_logits.shape[0]):
-                logits = rpn.obj_logits[b]
-                top = torch.topk(logits, min(pre_nms, logits.numel())).indices
-                boxes = params_to_boxes(decode(rpn.reg[b, top], anchors[top]))
-                score = torch.sigmoid(logits[top])
-                ok = torch.isfinite(boxes).all(1) & (boxes[:, 2] > 1e-2) & (boxes[:, 3] > 1e-2)
-                boxes, score = boxes[ok], score[ok]
-                keep = nms_aligned(boxes, score, self.rpn_nms_iou, num)
-                out.append((boxes[keep], score[keep]))
+                logits = rpn.obj_logits[b].view(-1, n_cls, per_cls)
+                boxes_all, score_all = [], []
+                for c, share in enumerate(PROPOSAL_SHARE):
+                    lc = logits[:, c, :].reshape(-1)
+                    k = max(1, min(int(round(share * pre_nms)), lc.numel()))
+                    j = torch.topk(lc, k).indices
+                    top = (j // per_cls) * NUM_ANCHORS + c * per_cls + j % per_cls
+                    boxes = params_to_boxes(decode(rpn.reg[b, top], anchors[top]))
+                    score = torch.sigmoid(lc[j])
+                    ok = (torch.isfinite(boxes).all(1) & (boxes[:, 2] > 1e-2)
+                          & (boxes[:, 3] > 1e-2))
+                    boxes, score = boxes[ok], score[ok]
+                    keep = nms_aligned(boxes, score, self.rpn_nms_iou,
+                                       max(1, int(round(share * num))))
+                    boxes_all.append(boxes[keep])
+                    score_all.append(score[keep])
+                out.append((torch.cat(boxes_all), torch.cat(score_all)))
         return out
 
     def pool_rois(self, features: torch.Tensor, rois: list[torch.Tensor], geo: GridGeometry

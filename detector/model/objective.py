@@ -33,6 +33,7 @@ __all__ = ["LossTerms", "compute_losses"]
 # Head cross-entropy weights: car, pedestrian, cyclist, background (rare classes count
 # more).
 _CLS_WEIGHT = torch.tensor([1.0, 2.0, 2.0, 1.0])
+_RPN_POS_WEIGHT = torch.tensor([1.0, 3.0, 3.0])
 
 
 @dataclass
@@ -75,8 +76,10 @@ def compute_losses(model: TwoStageDetector, batch: GridBatch, num_rois: int = 12
                                   labels[valid], generator=generator)
         else:
             fl = sigmoid_focal_loss(rpn.obj_logits[b][valid], labels[valid])
+        # positives of the rare classes weigh more (car 1, pedestrian 3, cyclist 3)
+        w = torch.where(labels[valid] == 1, _RPN_POS_WEIGHT.to(fl.device)[acls[valid]], 1.0)
         pos = labels == 1
-        cls_terms.append(fl.sum())
+        cls_terms.append((fl * w).sum())
         reg_terms.append(smooth_l1(rpn.reg[b][pos] - reg_t[pos]).sum())
         n_pos += int(pos.sum())
     norm = max(n_pos, 1)
