@@ -327,3 +327,30 @@ def test_symmetric_half_ring_is_the_full_ring():
     np.testing.assert_array_equal(
         rotating_box_support_grid(k, offset, delta, length, width, count=k // 2),
         box[:, :k // 2])
+
+
+def test_large_mixed_batch_matches_reference_per_object():
+    # several blocks of the batch path, per-object levels, every catalogue case
+    names = CATALOGUE_NAMES * 40
+    boxes = UncertainBoxes.from_list([CATALOGUE[n] for n in names])
+    levels = np.random.default_rng(9).uniform(0.05, 0.999, len(names))
+    got = joint_vertices(boxes.mean, boxes.cov, levels)
+    for i in range(0, len(names), 7):
+        ref = _reference_vertices(CATALOGUE[names[i]], levels[i])
+        np.testing.assert_allclose(got[i], ref, rtol=0,
+                                   atol=1e-9 * max(1.0, float(np.abs(ref).max())))
+
+
+def test_reflected_quarter_box_support_is_the_half():
+    from uncertain_objects.hull_joint import _half_box_support
+
+    rng = np.random.default_rng(10)
+    n = 30
+    delta = rng.uniform(0, 0.5 * np.pi, n)
+    length, width = rng.uniform(0.5, 8, n), rng.uniform(0.2, 3, n)
+    for k in (8, 16, 64):
+        for offset in (np.zeros(n), rng.uniform(-0.5, 0.5, n)):
+            np.testing.assert_allclose(
+                _half_box_support(k, offset, delta, length, width),
+                rotating_box_support_grid(k, offset, delta, length, width, count=k // 2),
+                rtol=0, atol=1e-12)

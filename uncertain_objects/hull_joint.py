@@ -193,10 +193,22 @@ def joint_rings(mean: np.ndarray, cov: np.ndarray, p, n_directions: int = DEFAUL
         quad += np.multiply.outer(a_yy[b], t * t)
         np.maximum(quad, 0.0, out=quad)
         h = np.sqrt(quad, out=quad)
-        h += rotating_box_support_grid(n_directions, offset[b], s["delta"][b], s["l_u"][b],
-                                       s["w_u"][b], count=half)
+        h += _half_box_support(n_directions, offset[b], s["delta"][b], s["l_u"][b],
+                               s["w_u"][b])
         x, y = grid_polygon_xy(phi0[b], mean[b, :2], h, symmetric=True)
         out[b, :, 0], out[b, :, 1] = x, y
         if distinct:
             keep[b] = distinct_xy(x, y)
     return out, keep
+
+
+def _half_box_support(k: int, offset, delta, length, width) -> np.ndarray:
+    """The rotating-box support on the first half of the grid (N, k / 2). Where every
+    heading interval is centred on the anchor (offset 0), the support is also symmetric
+    about the anchor (h(-psi) = h(psi)), so a quarter of the grid and its reflection
+    give it."""
+    half, quarter = k // 2, k // 4
+    if (offset != 0).any():
+        return rotating_box_support_grid(k, offset, delta, length, width, count=half)
+    part = rotating_box_support_grid(k, offset, delta, length, width, count=quarter + 1)
+    return np.concatenate([part, part[:, quarter - 1:0:-1]], axis=1)
