@@ -64,7 +64,7 @@ class InferenceSettings:
     min_pass_fraction: float = 0.5
     cls_samples: int = 16
     max_detections: int = 100
-    mc_prune_score: float = 0.01
+    mc_prune_score: float = 0.02
 
 
 @dataclass
@@ -210,7 +210,7 @@ def match_passes(boxes: list[np.ndarray], scores: list[np.ndarray], iou_threshol
     Returns a list of clusters, each an (n, 2) int array of (pass, index) pairs with
     the seed first.
     """
-    from detector.bev_iou import bev_iou
+    from detector.bev_iou import bev_iou_paired
 
     owner = np.concatenate([np.full(len(b), t) for t, b in enumerate(boxes)]).astype(int)
     local = np.concatenate([np.arange(len(b)) for b in boxes]).astype(int)
@@ -218,17 +218,22 @@ def match_passes(boxes: list[np.ndarray], scores: list[np.ndarray], iou_threshol
         return []
     allb = np.concatenate(boxes, 0)
     alls = np.concatenate(scores, 0)
-    iou = bev_iou(allb, allb)  # only candidate pairs are clipped
+    # rotated IoU is computed lazily, seed by seed, for free boxes of other passes whose
+    # circumscribed circles meet the seed's
+    rad = 0.5 * np.hypot(allb[:, 2], allb[:, 3])
     free = np.ones(len(allb), bool)
     clusters = []
     for seed in np.argsort(-alls, kind="stable"):
         if not free[seed]:
             continue
         free[seed] = False
-        cand = np.where(free & (owner != owner[seed]) & (iou[seed] >= iou_threshold))[0]
+        d2 = (allb[:, 0] - allb[seed, 0]) ** 2 + (allb[:, 1] - allb[seed, 1]) ** 2
+        cand = np.where(free & (owner != owner[seed]) & (d2 < (rad + rad[seed]) ** 2))[0]
         members = [seed]
         if cand.size:
-            order = cand[np.argsort(-iou[seed, cand], kind="stable")]
+            iou = bev_iou_paired(np.repeat(allb[seed:seed + 1], cand.size, 0), allb[cand])
+            cand, iou = cand[iou >= iou_threshold], iou[iou >= iou_threshold]
+            order = cand[np.argsort(-iou, kind="stable")]
             _, first = np.unique(owner[order], return_index=True)
             chosen = order[first]
             members.extend(chosen.tolist())
@@ -290,27 +295,68 @@ def _anchorwise(p: _Passes, st: InferenceSettings) -> Detections:
     return Detections(mean, epi, ale, scores, labels, probs).select(keep)
 
 
-def _postprocess_passes(passes: list[_Passes], st: InferenceSettings) -> Detections:
-    t_count = len(passes)
-    # one rotated NMS for all passes: each pass is shifted far along x, so boxes of
-    # different passes never overlap and only pairs within a pass are clipped
+def _joint_rotated_nms(passes: list[_Passes], st: InferenceSettings) -> list[np.ndarray]:
+    """Rotated NMS of every pass in one call: each pass is shifted far along x, so boxes
+    of different passes never overlap and only pairs within a pass are clipped."""
+    from detector.bev_iou import rotated_nms
+
     cand = []
     for t, p in enumerate(passes):  # each p has T=1
         scores, _ = _scores_labels(p.probs[0])
         idx = np.where(scores >= st.score_threshold)[0]
         cand.append((t, idx, scores[idx]))
-    boxes = np.concatenate([params_to_boxes_np(passes[t].y[0][idx]) + [_PASS_SHIFT * t, 0, 0,
-                                                                         0, 0]
-                            for t, idx, _ in cand])
+    boxes = np.concatenate([params_to_boxes_np(passes[t].y[0][idx])
+                            + [_PASS_SHIFT * t, 0, 0, 0, 0] for t, idx, _ in cand])
     allscores = np.concatenate([sc for _, _, sc in cand])
     owner = np.concatenate([np.full(len(idx), t) for t, idx, _ in cand]).astype(int)
     local = np.concatenate([idx for _, idx, _ in cand]).astype(int)
-    from detector.bev_iou import rotated_nms
-
     kept = rotated_nms(boxes, allscores, st.nms_iou) if len(boxes) else np.zeros(0, int)
+    return [local[kept[owner[kept] == t]] for t in range(len(passes))]
+
+
+def _shared_overlap(p: _Passes, st: InferenceSettings) -> np.ndarray:
+    """Overlap graph (R, R) bool, IoU > nms_iou, of the mean decoded boxes of passes
+    over shared proposals (a box moves by centimetres between dropout passes)."""
+    from detector.bev_iou import bev_iou
+
+    live = np.where(p.probs[..., :3].max(-1).max(0) >= st.score_threshold)[0]
+    over = np.zeros((p.y.shape[1],) * 2, bool)
+    if live.size:
+        mean = canonicalize(p.y[:, live].mean(0))[0]
+        b = params_to_boxes_np(mean)
+        over[np.ix_(live, live)] = bev_iou(b, b) > st.nms_iou
+    return over
+
+
+def _greedy_nms(scores: np.ndarray, idx: np.ndarray, over: np.ndarray) -> np.ndarray:
+    """Greedy NMS of candidates ``idx`` by ``scores`` on a precomputed overlap graph."""
+    order = idx[np.argsort(-scores[idx], kind="stable")]
+    suppressed = np.zeros(over.shape[0], bool)
+    keep = []
+    for i in order:
+        if not suppressed[i]:
+            keep.append(i)
+            suppressed |= over[i]
+    return np.asarray(keep, dtype=np.int64)
+
+
+def _postprocess_passes(passes: list[_Passes], st: InferenceSettings,
+                        overlap: np.ndarray | None = None) -> Detections:
+    """Per-pass NMS, matching across passes, moments per matched object. ``overlap``:
+    a shared overlap graph for passes over the same proposals (else rotated NMS per
+    pass)."""
+    t_count = len(passes)
+    if overlap is not None:
+        kept_per_pass = []
+        for p in passes:
+            scores, _ = _scores_labels(p.probs[0])
+            idx = np.where(scores >= st.score_threshold)[0]
+            kept_per_pass.append(_greedy_nms(scores, idx, overlap))
+    else:
+        kept_per_pass = _joint_rotated_nms(passes, st)
     per_y, per_ale, per_probs, per_boxes, per_scores = [], [], [], [], []
     for t, p in enumerate(passes):
-        keep = local[kept[owner[kept] == t]][: st.max_detections]
+        keep = kept_per_pass[t][: st.max_detections]
         y, ale = canonicalize(p.y[0][keep], p.ale[0][keep])
         probs = p.probs[0][keep]
         per_y.append(y)
@@ -416,4 +462,5 @@ def _batched(model: TwoStageDetector, grid: torch.Tensor, geo: GridGeometry, T: 
     if mode is MCMode.ANCHORWISE:
         return _anchorwise(p, st)
     return _postprocess_passes([_Passes(p.y[t:t + 1], p.ale[t:t + 1], p.probs[t:t + 1])
-                                for t in range(T)], st)
+                                for t in range(T)], st,
+                               _shared_overlap(p, st))
