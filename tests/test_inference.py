@@ -214,3 +214,22 @@ def test_anchorwise_agrees_with_the_pure_moments():
     np.testing.assert_allclose(det.mean, mean[order], atol=1e-5)
     np.testing.assert_allclose(det.cov_epistemic, epi[order], atol=1e-6)
     np.testing.assert_allclose(det.cov_aleatoric, al[order], atol=1e-6)
+
+
+def test_shared_overlap_nms_matches_rotated_nms_for_equal_passes():
+    from detector.inference import _Passes, _postprocess_passes, _shared_overlap
+
+    rng = np.random.default_rng(5)
+    r, t = 40, 3
+    y = np.column_stack([rng.uniform(0, 20, r), rng.uniform(-5, 5, r),
+                         np.log(rng.uniform(2, 4.5, r)), np.log(rng.uniform(1, 1.8, r)),
+                         np.zeros(r), np.ones(r)])
+    probs = rng.dirichlet(np.ones(4), r)
+    p = _Passes(np.repeat(y[None], t, 0), np.zeros((t, r, 6, 6)), np.repeat(probs[None], t, 0))
+    passes = [_Passes(p.y[i:i + 1], p.ale[i:i + 1], p.probs[i:i + 1]) for i in range(t)]
+    st = InferenceSettings(score_threshold=0.1)
+    a = _postprocess_passes(passes, st)
+    b = _postprocess_passes(passes, st, _shared_overlap(p, st))
+    assert 0 < len(a) < r
+    np.testing.assert_allclose(a.mean, b.mean)
+    np.testing.assert_allclose(a.scores, b.scores)
