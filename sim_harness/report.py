@@ -1,8 +1,8 @@
 """Per-setting aggregates, the markdown report and the Pareto plot of a sweep.
 
 Collision rates carry Clopper-Pearson 95% intervals. Progress is relative to the
-oracle peer on the same seed (our planner on true boxes): the per-seed ratio of
-distances, averaged, with a normal 95% interval (1.96 standard errors).
+oracle peer (our planner on true boxes) on the same seeds: total distance over the
+oracle's total, with a paired bootstrap 95% interval over seeds.
 """
 
 from __future__ import annotations
@@ -27,6 +27,26 @@ def clopper_pearson(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
     lo = 0.0 if k == 0 else float(beta.ppf(a / 2, k, n - k + 1))
     hi = 1.0 if k == n else float(beta.ppf(1 - a / 2, k + 1, n - k))
     return lo, hi
+
+
+def progress_ratio(rows: Sequence[dict], oracle: dict, n_boot: int = 2000
+                   ) -> tuple[float, float, float]:
+    """Total distance over the oracle's on the same seeds, with a 95% bootstrap interval.
+
+    A ratio of sums rather than a mean of per-seed ratios, so one short oracle episode
+    (a crash) cannot dominate; seeds are resampled in pairs (fixed bootstrap seed).
+    """
+    pairs = np.array([(r["distance_m"], oracle[r["seed"]]) for r in rows
+                      if r["seed"] in oracle], dtype=np.float64).reshape(-1, 2)
+    if pairs.shape[0] == 0 or pairs[:, 1].sum() <= 0:
+        return float("nan"), float("nan"), float("nan")
+    est = float(pairs[:, 0].sum() / pairs[:, 1].sum())
+    if pairs.shape[0] < 2:
+        return est, float("nan"), float("nan")
+    idx = np.random.default_rng(0).integers(0, pairs.shape[0], (n_boot, pairs.shape[0]))
+    boot = pairs[idx, 0].sum(axis=1) / np.maximum(pairs[idx, 1].sum(axis=1), 1e-12)
+    lo, hi = np.quantile(boot, [0.025, 0.975])
+    return est, float(lo), float(hi)
 
 
 def setting_key(row: dict) -> str:
@@ -58,17 +78,13 @@ def summarize(rows: Sequence[dict]) -> dict:
         n = len(rs)
         k = int(sum(r["collided"] for r in rs))
         lo, hi = clopper_pearson(k, n)
-        ratios = np.array([r["distance_m"] / oracle[r["seed"]] for r in rs
-                           if r["seed"] in oracle and oracle[r["seed"]] > 0])
-        prog = float(ratios.mean()) if ratios.size else float("nan")
-        half = float(1.96 * ratios.std(ddof=1) / math.sqrt(ratios.size)) \
-            if ratios.size > 1 else float("nan")
+        prog, plo, phi = progress_ratio(rs, oracle)
         ttc = np.array([r["min_ttc_s"] for r in rs], dtype=np.float64)
         entry = {
             "setting": key, "perception": rs[0]["perception"], "hull": rs[0]["hull"],
             "p": rs[0]["p"], "miscalibration": rs[0]["miscalibration"], "episodes": n,
             "collisions": k, "collision_rate": k / n, "collision_ci95": [lo, hi],
-            "progress_vs_oracle": prog, "progress_ci95": [prog - half, prog + half],
+            "progress_vs_oracle": prog, "progress_ci95": [plo, phi],
             "median_min_ttc_s": float(np.median(ttc)),
         }
         for c in MEAN_COLUMNS:
@@ -91,9 +107,9 @@ def markdown(summary: dict, timings: Sequence[dict] = ()) -> str:
         "# Closed-loop sweep", "",
         f"{summary['episodes']} episodes; every setting on the same "
         f"{len(summary['seeds'])} seeds. Collision: highway-env's crash flag, Clopper-Pearson "
-        "95% interval. Progress: distance over the oracle peer's on the same seed, 95% "
-        "interval. Coverage: share of (object, planning step) pairs whose true footprint "
-        "lies in its hull (now / at the horizon's end).", "",
+        "95% interval. Progress: total distance over the oracle peer's on the same seeds, "
+        "paired bootstrap 95% interval. Coverage: share of (object, planning step) pairs "
+        "whose true footprint lies in its hull (now / at the horizon's end).", "",
         "| setting | n | collision rate [95% CI] | progress vs oracle [95% CI] | coverage "
         "| coverage @ horizon | hull/true area | blocked share | emergency share "
         "| median min TTC [s] | faults |",
@@ -144,6 +160,21 @@ def pareto_plot(summary: dict, path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def read_rows(path: Path) -> list[dict]:
+    """Rows of an ``episodes.csv`` with numbers parsed back."""
+    import csv
+
+    def num(v: str):
+        try:
+            f = float(v)
+        except ValueError:
+            return v
+        return int(f) if v.lstrip("-").isdigit() else f
+
+    with open(path, newline="") as fh:
+        return [{k: num(v) for k, v in r.items()} for r in csv.DictReader(fh)]
 
 
 def write_report(out: Path, summary: dict, timings: Sequence[dict] = ()) -> None:
