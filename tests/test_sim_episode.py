@@ -110,3 +110,14 @@ def test_nan_handling_in_summary():
     lo, hi = clopper_pearson(1, 1)
     assert hi == 1.0 and lo == pytest.approx(0.025)  # (alpha / 2) ** (1 / n)
     assert np.isfinite(lo)
+
+
+def test_progress_is_a_ratio_of_totals():
+    from sim_harness.report import progress_ratio
+
+    rows = [{"seed": 0, "distance_m": 10.0}, {"seed": 1, "distance_m": 20.0}]
+    est, lo, hi = progress_ratio(rows, {0: 20.0, 1: 20.0})
+    assert est == pytest.approx(30.0 / 40.0)  # not the mean ratio 0.75 by coincidence:
+    est2, _, _ = progress_ratio(rows, {0: 5.0, 1: 35.0})
+    assert est2 == pytest.approx(30.0 / 40.0)  # the mean ratio would be (2 + 4/7) / 2
+    assert 0.5 <= lo <= est <= hi <= 1.0  # bootstrap over the two seeds' ratios 0.5, 1
