@@ -32,7 +32,8 @@ def main() -> None:
         ("oracle/median", oracle_peer(base)),
         ("noise/median", replace(base, planner=replace(base.planner, hull="median"))),
         ("noise/joint p=0.95", base),
-        ("  same, no risk_bound", replace(base, planner=replace(base.planner, risk_top_k=0))),
+        ("  risk_bound top 1", replace(base, planner=replace(base.planner, risk_top_k=1))),
+        ("  no risk_bound", replace(base, planner=replace(base.planner, risk_top_k=0))),
         ("noise/paper p=0.95", replace(base, planner=replace(base.planner, hull="paper"))),
     ]
     run_episode(replace(base, env=replace(base.env, duration=1.0)), 0)  # compile the QP

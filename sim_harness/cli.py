@@ -51,8 +51,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lanes", type=int, default=3)
     p.add_argument("--density", type=float, default=1.0)
     p.add_argument("--policy-frequency", type=int, default=5, help="[Hz]")
-    p.add_argument("--risk-top-k", type=int, default=0,
-                   help="safe candidates scored with risk_bound (0: none, 1: report only)")
+    p.add_argument("--risk-top-k", type=int, default=3,
+                   help="safe candidates scored with risk_bound (0: none, 1: report only, "
+                   "default 3)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 

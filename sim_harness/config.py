@@ -160,11 +160,11 @@ class PlannerConfig:
     replan_every : policy steps between plans (the plan's controls drive in between).
     gap_margin : longitudinal margin kept behind a hull in the QP [m].
     headway_s : the checked ego footprint reaches this time headway ahead [s].
-    risk_weight : weight of ``risk_bound`` against progress in the score [m].
-    risk_top_k : number of best safe candidates scored with ``risk_bound`` (0, the
-        default: none, for speed; 1: only the chosen plan's bound is computed and
-        reported; >= 2: the bound takes part in the choice). Each scored candidate costs
-        about as much as the rest of the planning step.
+    risk_weight : metres of progress one unit of ``risk_bound`` is worth [m].
+    risk_top_k : number of best safe candidates (by progress) scored with
+        ``risk_bound`` (0: none; 1: only the chosen plan's bound is computed and
+        reported; >= 2, default 3: the bound takes part in the choice, progress minus
+        ``risk_weight`` times the bound).
     n_directions : support directions of joint and sampled hulls.
     mc_samples : Monte Carlo samples per hull of the sampled and paper methods (the
         library defaults, 4000 and 10000, cost too much per planning step; fewer
@@ -184,7 +184,7 @@ class PlannerConfig:
     gap_margin: float = 2.0
     headway_s: float = 0.8
     risk_weight: float = 20.0
-    risk_top_k: int = 0
+    risk_top_k: int = 3
     n_directions: int = 32
     mc_samples: int = 1000
 

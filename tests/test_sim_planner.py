@@ -105,6 +105,7 @@ def test_slow_car_ahead_is_avoided(planner):
     plan = planner.plan(ego, 5.0, 2.0, LANES, pm, pc)
     assert plan.kind != "emergency"
     assert plan.blocked.any()  # keeping lane and speed is blocked
+    assert 0.0 <= plan.risk < 0.05  # risk_bound scored the chosen candidate
     # the driven trajectory never meets the true car (independent check with shapely)
     times = np.arange(plan.states.shape[0]) * planner.dt
     for k, c in enumerate(_ego_polys(plan.states)):
