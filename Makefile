@@ -23,8 +23,16 @@ test: $(STAMP)
 	$(BIN)/ruff check uncertain_objects detector sim_harness tests benchmarks
 	$(BIN)/python -m pytest -q
 
+# Confidence hulls of example objects, one closed-loop episode as a GIF, and a small
+# noise-mode sweep (median boxes vs joint hulls, calibrated and under-reported noise)
+# with its report and Pareto plot.
 demo: $(STAMP)
 	$(BIN)/uncertain-objects hull-demo --out $(DEMO_OUT)
+	$(BIN)/uncertain-objects sim --perception noise --hull joint --p 0.95 --episodes 1 \
+		--duration 15 --video --no-peers --seed 0 --out $(DEMO_OUT)/episode --no-progress
+	$(BIN)/uncertain-objects sim sweep --perception noise --hull median,joint --p 0.95 \
+		--miscalibration 1,2 --episodes 5 --duration 20 --seed 0 --out $(DEMO_OUT)/sweep
+	@echo "demo written to $(DEMO_OUT)/: hulls.png, episode/, sweep/report.md"
 
 bench: $(STAMP)
 	@for b in benchmarks/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done

@@ -143,17 +143,19 @@ def pareto_plot(summary: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for s in summary["settings"]:
+    fig, ax = plt.subplots(figsize=(8, 4.8))
+    markers = "osD^v<>Ph*X"
+    for i, s in enumerate(summary["settings"]):
         x, y = s["progress_vs_oracle"], s["collision_rate"]
         if x is None:
             continue
         xl, xh = s["progress_ci95"]
         yl, yh = s["collision_ci95"]
         xerr = [[x - xl], [xh - x]] if xl is not None else None
-        ax.errorbar(x, y, xerr=xerr, yerr=[[y - yl], [yh - y]], fmt="o", capsize=3)
-        ax.annotate(s["setting"].replace("/", " "), (x, y), fontsize=7,
-                    xytext=(4, 4), textcoords="offset points")
+        # A legend, not labels at the points: settings often share a point.
+        ax.errorbar(x, y, xerr=xerr, yerr=[[y - yl], [yh - y]], fmt=markers[i % len(markers)],
+                    capsize=3, alpha=0.8, label=s["setting"].replace("/", " "))
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
     ax.set_xlabel("progress relative to the oracle planner (same seeds)")
     ax.set_ylabel("collision rate per episode")
     ax.grid(alpha=0.3)
