@@ -46,6 +46,8 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--T", type=int, default=15)
     ap.add_argument("--model", default=None)
+    ap.add_argument("--scan", default=None, help="a KITTI velodyne .bin (default: a "
+                    "generated box-cluster scan)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     from detector.api import Detector, load_detector
@@ -61,7 +63,7 @@ def main() -> None:
         torch.manual_seed(0)
         det = Detector(TwoStageDetector("dropout_head", len(spec.channels)), spec, "cpu")
         source = "random weights"
-    pts = _scan()
+    pts = (np.fromfile(args.scan, np.float32).reshape(-1, 4) if args.scan else _scan())
     t_grid = _time(lambda: build_gridmap(pts, spec), args.repeats)
     grid = torch.from_numpy(build_gridmap(pts, spec))[None]
     geo = GridGeometry(spec.x_range[0], spec.y_range[0], spec.cell_size)
