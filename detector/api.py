@@ -65,10 +65,16 @@ class Detector:
     spec : the GridSpec it was trained on (any spec with the same layers works: the
         network is fully convolutional).
     device : torch device.
+    settings : inference settings (thresholds, NMS, RoI counts).
+    calibrator : an ``uncertain_objects.Calibrator`` fitted for these weights, or None.
+        ``detect`` always returns the model's own (uncalibrated) variances;
+        ``det.calibrator.hull(box, p)`` applies the variance scales and the conformal
+        level to a box straight from ``detect``.
     """
 
     def __init__(self, model: TwoStageDetector, spec, device: torch.device | str = "cpu",
-                 settings: InferenceSettings | None = None):
+                 settings: InferenceSettings | None = None, calibrator=None):
+        self.calibrator = calibrator
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
         self.spec = spec
@@ -155,6 +161,9 @@ def load_detector(model: str | Path | None = None, *, checkpoint: str | Path | N
         if not path.suffix and not path.exists():
             raise ValueError(f"model must be a configuration ({', '.join(REGISTRY)}) or a "
                              f"checkpoint path; got {name!r}")
+    from detector.calibration_io import load_calibration_for
+
     data = read_checkpoint(path)
     net = model_from_checkpoint(data, config.key if config else None)
-    return Detector(net, GridSpec.from_dict(data["gridspec"]), dev)
+    return Detector(net, GridSpec.from_dict(data["gridspec"]), dev,
+                    calibrator=load_calibration_for(path))

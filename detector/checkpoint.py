@@ -27,9 +27,13 @@ FORMAT = "uncertain-objects-detector"
 VERSION = 1
 
 
-def save_checkpoint(path, model: TwoStageDetector, gridspec: dict, train: dict | None = None
-                    ) -> Path:
-    """Write a checkpoint atomically; returns its path."""
+def save_checkpoint(path, model: TwoStageDetector, gridspec: dict, train: dict | None = None,
+                    training_data: dict | None = None) -> Path:
+    """Write a checkpoint atomically; returns its path.
+
+    ``training_data`` ({"data": ROOT, "split": NAME}) records what the weights were
+    trained on, so that ``calibrate`` can refuse to fit on the same frames.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     data = {"format": FORMAT, "version": VERSION, "config": model.config.key,
@@ -37,6 +41,8 @@ def save_checkpoint(path, model: TwoStageDetector, gridspec: dict, train: dict |
             "model": {k: v.detach().cpu() for k, v in model.state_dict().items()}}
     if train is not None:
         data["train"] = train
+    if training_data is not None:
+        data["training_data"] = dict(training_data)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     torch.save(data, tmp)
     os.replace(tmp, path)

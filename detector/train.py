@@ -303,11 +303,13 @@ def train(st: TrainSettings, resume: bool = False) -> dict:
         state["log"].append({"kind": "init", "from": str(st.init), "not_loaded": left})
     state["settings"] = asdict(st)
 
+    trained_on = {"data": str(Path(st.data).resolve()), "split": "train"}
+
     def checkpoint(path=last):
         state["seconds"] = seconds()
         save_checkpoint(path, model, spec.to_dict(),
                         {"optimizer": opt.state_dict(), "torch_rng": torch.get_rng_state(),
-                         "state": state})
+                         "state": state}, training_data=trained_on)
         _write_json(out / "log.json", state)
 
     model.train()
@@ -358,7 +360,8 @@ def train(st: TrainSettings, resume: bool = False) -> dict:
                 tqdm.write(f"step {state['step']}: validation {json.dumps(metrics)}")
                 if metrics["mAP"] > state["best"]:
                     state["best"], state["bad"] = metrics["mAP"], 0
-                    save_checkpoint(out / "best.pt", model, spec.to_dict())
+                    save_checkpoint(out / "best.pt", model, spec.to_dict(),
+                                    training_data=trained_on)
                 else:
                     state["bad"] += 1
                     if state["bad"] >= st.patience:
@@ -374,7 +377,7 @@ def train(st: TrainSettings, resume: bool = False) -> dict:
     bar.close()
     state["stopped"] = stop or "finished"
     if not (out / "best.pt").is_file():
-        save_checkpoint(out / "best.pt", model, spec.to_dict())
+        save_checkpoint(out / "best.pt", model, spec.to_dict(), training_data=trained_on)
     checkpoint()
     _plot(out / "curves.png", state["log"])
     return {"step": state["step"], "best_mAP": state["best"], "stopped": state["stopped"]}

@@ -3,6 +3,7 @@ augmentation, the train and detect commands."""
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -60,6 +61,12 @@ def test_train_checkpoint_resume_and_finetune(tiny_data, tmp_path):
     det = load_detector(out / "best.pt", device="cpu")
     assert det.config.key == "baseline"
     assert det.spec.shape == (320, 320)
+    assert det.calibrator is None  # no calibration file beside the checkpoint
+    from detector.checkpoint import read_checkpoint
+
+    for name in ("last.pt", "best.pt"):  # calibrate refuses the frames the weights saw
+        rec = read_checkpoint(out / name)["training_data"]
+        assert rec == {"data": str(Path(tiny_data).resolve()), "split": "train"}
 
     s2 = train(_settings(tiny_data, out, epochs=2), resume=True)
     assert s2["step"] == 2 * steps1
