@@ -33,6 +33,7 @@ from uncertain_objects import (
 from uncertain_objects.boxes import box_corners
 
 N_OBJECTS, N_STEPS, DT = 30, 25, 0.2
+ROUNDS = 25  # interleaved timing rounds of the planning table
 LANES = np.array([-3.5, 0.0, 3.5])
 
 
@@ -121,9 +122,8 @@ def planning_table() -> None:
     methods = {
         "CollisionChecker (sat narrowphase, FCL tree): build + query":
             lambda: with_checker(hulls, egos),
-        "  build only (FCL proxies)": lambda: CollisionChecker(hulls),
-        "  query again (ego boxes moved, not rebuilt)":
-            lambda: checker.query_trajectories(egos).by_step,
+        "  build only (hull proxies in the FCL tree)": lambda: CollisionChecker(hulls),
+        "  query again (same checker)": lambda: checker.query_trajectories(egos).by_step,
         "CollisionChecker (fcl narrowphase, FCL tree): build + query":
             lambda: with_checker(hulls, egos, "fcl"),
         "  query again (prisms cached)": lambda: fcl_checker.query_trajectories(egos).by_step,
@@ -132,7 +132,7 @@ def planning_table() -> None:
         "shapely per-pair loop": lambda: with_shapely_loop(hulls, egos),
         "shapely STRtree per step": lambda: with_strtree(hulls, egos),
     }
-    times, results = interleaved(methods)
+    times, results = interleaved(methods, repeat=ROUNDS)
     ref_checker = results["CollisionChecker (sat narrowphase, FCL tree): build + query"]
     for name, res in results.items():
         if isinstance(res, np.ndarray) and not np.array_equal(ref_checker, res):
@@ -145,9 +145,14 @@ def planning_table() -> None:
           f"{pairs} broadphase candidate pairs; {int(ref_checker.sum())} of "
           f"{ref_checker.size} (trajectory, step) pairs blocked")
     t_ref = times["CollisionChecker (sat narrowphase, FCL tree): build + query"]
-    print(f"{'method (median of 9 interleaved rounds)':62s} {'ms':>8s} {'x default':>10s}")
+    t_tree = times["shapely STRtree per step"]
+    t_loop = times["shapely per-pair loop"]
+    print(f"{f'method (median of {ROUNDS} interleaved rounds)':62s} {'ms':>8s} {'x default':>10s} "
+          f"{'x STRtree':>10s}")
     for name, t in times.items():
-        print(f"{name:62s} {t * 1e3:8.2f} {t / t_ref:10.2f}")
+        print(f"{name:62s} {t * 1e3:8.2f} {t / t_ref:10.2f} {t / t_tree:10.2f}")
+    print(f"default CollisionChecker (build + query) is {t_tree / t_ref:.2f}x as fast as "
+          f"STRtree and {t_loop / t_ref:.2f}x as fast as the per-pair loop")
     for i in (int(np.argmin(ref_checker.sum(axis=1))), int(np.argmax(ref_checker.sum(axis=1)))):
         t_risk, risk = timed(risk_bound, egos[i], preds, repeat=3)
         print(f"risk_bound of trajectory {i} ({int(ref_checker[i].sum())} blocked steps; "

@@ -173,3 +173,99 @@ def test_query_property(seed, n_hulls, n_ego):
     for phases in PHASES:
         got = CollisionChecker(hulls, **phases).query(egos)
         np.testing.assert_array_equal(got, pairwise(egos, hulls))
+
+
+class VertexOnly:
+    """A polygon known only by its ``vertices`` (validated, unlike a Hull)."""
+
+    def __init__(self, vertices):
+        self.vertices = np.asarray(vertices, dtype=np.float64)
+
+
+def moving_hulls(rng: np.random.Generator, n_obj: int, n_steps: int, shuffle: bool = False):
+    """Per step, the hulls of objects moving along x (one index per object unless shuffled)."""
+    base = random_hulls(rng, n_obj, spread=25)
+    speed = rng.uniform(-3, 3, (n_obj, 2)) * [1.0, 0.1]
+    steps = []
+    for t in range(n_steps):
+        step = [h * (1 + 0.02 * t) - h.mean(axis=0) * 0.02 * t + speed[j] * t
+                for j, h in enumerate(base)]
+        if shuffle:
+            step = [step[j] for j in rng.permutation(n_obj)]
+        steps.append(step[: n_obj - (t % 3)])  # counts differ per step
+    return steps
+
+
+@pytest.mark.parametrize("shuffle", [False, True])
+@pytest.mark.parametrize("phases", PHASES)
+def test_shared_step_proxies_agree_with_pairwise(phases, shuffle):
+    """Proxies over several steps (tight tracks) and one-step proxies (shuffled indices)."""
+    rng = np.random.default_rng(35)
+    n_steps, n_traj = 13, 7
+    hulls = moving_hulls(rng, 12, n_steps, shuffle)
+    t = np.arange(n_steps)
+    ego = np.stack([box_corners(-25 + v * t, lane + 0.2 * t, 0.05 * t, 4.5, 1.9)
+                    for v, lane in zip(rng.uniform(1, 5, n_traj), np.linspace(-8, 8, n_traj))])
+    checker = CollisionChecker(hulls, **phases)
+    if phases["broadphase"] == "fcl":  # tracks share proxies; shuffled indices do not
+        assert (len(checker._tree) < sum(checker.n_hulls) / 2) != shuffle
+    res = checker.query_trajectories(ego)
+    ref = [[pairwise(ego[i, s][None], hulls[s])[0] for s in range(n_steps)]
+           for i in range(n_traj)]
+    np.testing.assert_array_equal(res.by_step, [[r.any() for r in row] for row in ref])
+    assert res.hits == [[(s, j) for s in range(n_steps) for j in np.flatnonzero(ref[i][s])]
+                        for i in range(n_traj)]
+    assert res.by_step.any() and not res.by_step.all()
+
+
+def test_trusted_and_validated_inputs_agree():
+    """Hull objects (trusted), vertex arrays, vertex-only objects, shapely polygons and
+    clockwise or padded inputs (validated) give the same answers."""
+    from uncertain_objects import UncertainBoxes, confidence_hulls
+
+    rng = np.random.default_rng(36)
+    mean = np.column_stack([rng.uniform(-20, 20, 15), rng.uniform(-6, 6, 15),
+                            np.full(15, np.log(4.5)), np.full(15, np.log(1.9)),
+                            np.zeros(15), np.ones(15)])
+    boxes = UncertainBoxes(mean, var=np.tile([0.3, 0.2, 0.01, 0.01, 0.01, 0.002], (15, 1)))
+    hulls = [confidence_hulls(boxes, p) for p in (0.5, 0.9, 0.99)]
+    ego = np.stack([random_rects(rng, 3, spread=20) for _ in range(10)])  # (10 traj, 3 steps)
+    forms = {
+        "hull": hulls,
+        "array": [[h.vertices for h in s] for s in hulls],
+        "clockwise": [[h.vertices[::-1].tolist() for h in s] for s in hulls],
+        "vertex_only": [[VertexOnly(h.vertices) for h in s] for s in hulls],
+        "shapely": [[h.polygon for h in s] for s in hulls],
+        "repeated_vertex": [[np.vstack([h.vertices, h.vertices[:1]]) for h in s] for s in hulls],
+    }
+    egos = {
+        "array": ego,
+        "nested": [[VertexOnly(p) for p in tr] for tr in ego],
+        "clockwise": ego[:, :, ::-1],
+        "list": ego.tolist(),
+    }
+    ref = None
+    for phases in PHASES:
+        for hname, hs in forms.items():
+            checker = CollisionChecker(hs, **phases)
+            for ename, e in egos.items():
+                res = checker.query_trajectories(e)
+                if ref is None:
+                    ref = res
+                    assert ref.by_step.any() and not ref.by_step.all()
+                np.testing.assert_array_equal(res.by_step, ref.by_step, err_msg=f"{hname} {ename}")
+                assert res.hits == ref.hits, (phases, hname, ename)
+    for i in range(10):
+        for t in range(3):
+            assert ref.by_step[i, t] == any(shapely.Polygon(ego[i, t]).intersects(h.polygon)
+                                            for h in hulls[t])
+
+
+def test_validation_still_names_bad_polygons():
+    sq = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+    with pytest.raises(ValueError, match=r"hulls\[1\]\[0\]"):
+        CollisionChecker([[sq], [VertexOnly([[0, 0], [1, 1], [2, 2]])]])
+    bad = np.stack([sq, sq])[None].copy()
+    bad[0, 1, 2] = np.nan
+    with pytest.raises(ValueError, match=r"ego_footprints\[0\]\[1\]"):
+        CollisionChecker([[sq], [sq]]).query_trajectories(bad)

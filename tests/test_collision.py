@@ -127,3 +127,29 @@ def test_batched_pair_tests_agree_with_shapely():
     sep = max_separation_many(pad(a), pad(b))
     np.testing.assert_array_equal(sep <= 1e-12, ref)
     assert ref[-3:].tolist() == [True, True, False]
+
+
+def test_batch_as_polygons_matches_as_polygon():
+    """The batch fast path returns as_polygon's array wherever it vouches for a row."""
+    from uncertain_objects.geometry import as_polygons
+
+    rng = np.random.default_rng(24)
+    rows = []
+    for i in range(300):
+        if i % 3:  # six points on a rotated ellipse: strictly convex
+            t = np.sort(rng.uniform(0, 2 * np.pi, 6))
+            e = np.column_stack([rng.uniform(0.1, 3) * np.cos(t), rng.uniform(0.1, 3) * np.sin(t)])
+            c, s = np.cos(t[0]), np.sin(t[0])
+            p = e @ [[c, s], [-s, c]] + rng.uniform(-5, 5, 2)
+        else:  # fewer hull vertices, padded by repeating one (not vouched for)
+            p = random_convex(rng, max_vertices=6)
+            p = np.vstack([p, np.repeat(p[-1:], 6 - len(p), axis=0)])
+        rows.append(p if rng.random() < 0.5 else p[::-1])
+    sq = [[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 1], [0, 1]]
+    rows += [np.array(sq, float), np.array([[0, 0], [2, 0], [1, 0.5], [2, 2], [0, 2], [0, 1]],
+                                           float), np.full((6, 2), np.nan)]
+    polys, ok = as_polygons(np.stack(rows))
+    assert ok.sum() > 50 and not ok[-3:].any()
+    for p, q, good in zip(rows, polys, ok):
+        if good:
+            np.testing.assert_array_equal(q, as_polygon(p))

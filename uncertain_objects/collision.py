@@ -7,7 +7,7 @@ python-fcl 0.7's ``distance`` over-states clearance for parallel faces.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -15,14 +15,13 @@ import numpy as np
 from uncertain_objects import fcl_adapter as fa
 from uncertain_objects.geometry import (
     as_polygon,
+    as_polygons,
     meet_many,
     signed_distance,
     swept_polygon,
 )
 from uncertain_objects.hull import Hull
 
-# Relative tolerance for recognising rectangles among ego footprints.
-_RECT_TOL = 1e-9
 #: Narrowphase choices of CollisionChecker: exact separating axes in numpy over all
 #: candidate pairs at once, or one FCL GJK query per pair on convex prisms.
 NARROWPHASES = ("sat", "fcl")
@@ -31,19 +30,130 @@ NARROWPHASES = ("sat", "fcl")
 BROADPHASES = ("fcl", "numpy")
 # Candidate pairs per vectorised narrowphase block (bounds memory).
 _SAT_BLOCK = 4096
+#: Consecutive time steps one FCL proxy may cover: the boxes of a hull index (or of a
+#: trajectory) over up to this many steps share one proxy when their union is tight.
+PROXY_STEPS = 5
+# A shared proxy's box may hold at most this multiple of its members' box areas.
+_PROXY_SLACK = 2.0
 
 
-def _pad(polys: list[np.ndarray]) -> np.ndarray:
-    """Stack CCW polygons (K_i, 2) into (N, K, 2), repeating each one's last vertex."""
-    sizes = {len(q) for q in polys}
-    if len(sizes) == 1:
-        return np.stack(polys).astype(np.float64, copy=False)
-    k = max(sizes)
+def _pad(polys: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Stack CCW polygons (K_i, 2) into (N, K, 2), repeating each one's last vertex,
+    and their vertex counts (N,)."""
+    if len(polys) == 0:
+        return np.zeros((0, 3, 2)), np.zeros(0, dtype=np.int64)
+    lens = list(map(len, polys))
+    k = max(lens)
+    if min(lens) == k:  # concatenate: several times faster than np.stack here
+        out = np.concatenate(polys).reshape(len(polys), k, 2).astype(np.float64, copy=False)
+        return out, np.full(len(polys), k, dtype=np.int64)
+    sizes = np.array(lens, dtype=np.int64)
     out = np.empty((len(polys), k, 2))
     for i, q in enumerate(polys):
         out[i, : len(q)] = q
         out[i, len(q):] = q[-1]
-    return out
+    return out, sizes
+
+
+def _bounds(pad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Axis-aligned boxes (lo, hi), each (N, 2), of padded polygons (N, K, 2).
+
+    By ``reduceat`` over the flat vertex list: numpy reduces a middle axis of length K
+    with a last axis of length 2 several times slower.
+    """
+    n, k = pad.shape[:2]
+    if n == 0:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    flat = pad.reshape(n * k, 2)
+    starts = np.arange(0, n * k, k)
+    return np.minimum.reduceat(flat, starts, axis=0), np.maximum.reduceat(flat, starts, axis=0)
+
+
+def _normalise(objs: Sequence | np.ndarray, name_of: Callable[[int], str]
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Normalised CCW polygons, padded (N, K, 2), and their vertex counts (N,).
+
+    The same polygons as :func:`~uncertain_objects.geometry.as_polygon` one by one, by
+    fast paths: a ``Hull``'s vertices are trusted (CCW convex by its contract), and
+    vertex arrays of one size are checked all at once by
+    :func:`~uncertain_objects.geometry.as_polygons`; only the rows that check leaves
+    undecided (repeated or collinear vertices, errors) go through ``as_polygon``.
+    """
+    if isinstance(objs, np.ndarray):
+        arr = objs.astype(np.float64, copy=False)
+        polys, ok = as_polygons(arr)
+        if ok.all():
+            return polys, np.full(len(arr), arr.shape[1], dtype=np.int64)
+        return _pad([polys[i] if ok[i] else as_polygon(arr[i], name_of(i))
+                     for i in range(len(arr))])
+    items: list = [o.vertices if type(o) is Hull else None for o in objs]
+    groups: dict[int, list] = {}
+    for i in [i for i, o in enumerate(objs) if type(o) is not Hull]:
+        o = objs[i]
+        src = _vertices_of(o)
+        if getattr(src, "geom_type", None) is None:
+            try:
+                a = np.asarray(src, dtype=np.float64)
+            except (TypeError, ValueError):
+                a = None
+            if a is not None and a.ndim == 2 and a.shape[1] == 2 and len(a) >= 3:
+                groups.setdefault(len(a), []).append((i, a))
+                continue
+        items[i] = as_polygon(o, name_of(i))
+    for members in groups.values():
+        stacked = np.concatenate([a for _, a in members]).reshape(len(members), -1, 2)
+        polys, ok = as_polygons(stacked)
+        for r, (i, a) in enumerate(members):
+            items[i] = polys[r] if ok[r] else as_polygon(a, name_of(i))
+    return _pad(items)
+
+
+def _track_proxies(table: np.ndarray, lo: np.ndarray, hi: np.ndarray, window: int):
+    """Proxy boxes over tracks: the columns of ``table`` (T, J), each holding one item
+    index per time step (-1 where missing), items' boxes ``lo``, ``hi`` (N, 2).
+
+    Consecutive windows of ``window`` steps of one track share a proxy when the union
+    of their boxes is tight (at most ``_PROXY_SLACK`` times their areas); otherwise, and
+    for windows with one item, each item gets its own one-step proxy.
+
+    Returns
+    -------
+    track, first, last : numpy.ndarray of int, shape (P,)
+        Each proxy's column and its steps ``first .. last - 1``.
+    plo, phi : numpy.ndarray, shape (P, 2)
+        The proxies' boxes [m].
+    """
+    n_steps, n_tracks = table.shape
+    n_win = -(-n_steps // window)
+    tab = np.full((n_win * window, n_tracks), -1, dtype=np.int64)
+    tab[:n_steps] = table
+    tab = tab.reshape(n_win, window, n_tracks)
+    exists = tab >= 0
+    idx = np.where(exists, tab, 0)
+    if window > 1:
+        mlo = np.where(exists[..., None], lo[idx], np.inf)
+        mhi = np.where(exists[..., None], hi[idx], -np.inf)
+        ulo, uhi = mlo.min(axis=1), mhi.max(axis=1)  # (n_win, n_tracks, 2)
+        size = np.where(exists[..., None], mhi - mlo, 0.0)
+        member_area = (size[..., 0] * size[..., 1]).sum(axis=1)
+        count = exists.sum(axis=1)
+        with np.errstate(invalid="ignore"):
+            union = np.where(count[..., None] > 1, uhi - ulo, 0.0)
+        shared = (count > 1) & (union[..., 0] * union[..., 1] <= _PROXY_SLACK * member_area)
+    else:
+        shared = np.zeros((n_win, n_tracks), dtype=bool)
+    w, j = np.nonzero(shared)
+    ws, ks, js = np.nonzero(exists & ~shared[:, None, :])
+    single = tab[ws, ks, js]
+    first = np.concatenate([w * window, ws * window + ks])
+    last = np.concatenate([np.minimum(w * window + window, n_steps), ws * window + ks + 1])
+    track = np.concatenate([j, js])
+    if len(w):
+        plo = np.concatenate([ulo[w, j], lo[single]])
+        phi = np.concatenate([uhi[w, j], hi[single]])
+    else:
+        plo, phi = lo[single], hi[single]
+    return track, first, last, plo, phi
 
 
 def collides(a: object, b: object) -> bool:
@@ -91,6 +201,14 @@ def distance(a: object, b: object) -> float:
 def _is_hull_like(x: object) -> bool:
     if type(x) is Hull:
         return True
+    if isinstance(x, (list, tuple)) and x:
+        # A sequence of polygons (or of steps), not one polygon: no slow asarray on it.
+        first = x[0]
+        if (type(first) is Hull or getattr(first, "vertices", None) is not None
+                or getattr(first, "geom_type", None) is not None):
+            return False
+        if isinstance(first, (list, tuple)) and first and not np.isscalar(first[0]):
+            return False
     if getattr(x, "vertices", None) is not None or getattr(x, "geom_type", None) is not None:
         return True
     try:
@@ -104,33 +222,6 @@ def _vertices_of(p: object) -> object:
     """An object's ``.vertices`` array if it has one (so rectangles stack), else itself."""
     v = getattr(p, "vertices", None)
     return p if v is None or callable(v) else v
-
-
-def _rectangle_poses(polys: np.ndarray) -> np.ndarray | None:
-    """(x, y, yaw, length, width) per (N, 4, 2) rectangle, or None if any is not one."""
-    if polys.ndim != 3 or polys.shape[1] != 4 or polys.shape[2] != 2:
-        return None
-    if not np.isfinite(polys).all():
-        return None
-    e0 = polys[:, 1] - polys[:, 0]
-    e1 = polys[:, 2] - polys[:, 1]
-    e2 = polys[:, 3] - polys[:, 2]
-    e3 = polys[:, 0] - polys[:, 3]
-    length = np.linalg.norm(e0, axis=1)
-    width = np.linalg.norm(e1, axis=1)
-    scale = np.maximum(length, width)
-    tol = _RECT_TOL * np.maximum(scale, 1e-300)
-    ok = (
-        (np.abs(e0 + e2).max(axis=1) <= tol)
-        & (np.abs(e1 + e3).max(axis=1) <= tol)
-        & (np.abs(np.einsum("nd,nd->n", e0, e1)) <= tol * scale)
-        & (np.minimum(length, width) > 1e3 * tol)
-    )
-    if not ok.all():
-        return None
-    centre = polys.mean(axis=1)
-    yaw = np.arctan2(e0[:, 1], e0[:, 0])
-    return np.column_stack([centre, yaw, length, width])
 
 
 class TrajectoryCollisions(NamedTuple):
@@ -178,11 +269,16 @@ class CollisionChecker:
 
     Notes
     -----
-    Each hull enters an FCL dynamic AABB tree as an axis-aligned proxy box. Time steps
-    live in separate z slabs (see :mod:`uncertain_objects.fcl_adapter`), so one tree
-    serves all of them and one tree-against-tree query finds every candidate pair.
-    Rectangular ego footprints become ``fcl.Box`` objects that are kept and moved
-    between queries of the same size instead of rebuilt.
+    Hulls and ego footprints enter FCL dynamic AABB trees as axis-aligned proxy boxes.
+    Time steps live in separate z slabs (see :mod:`uncertain_objects.fcl_adapter`), so
+    one tree serves all of them and one tree-against-tree query per check finds every
+    candidate pair. A proxy covers up to :data:`PROXY_STEPS` consecutive steps of one
+    hull index (or of one ego trajectory) when their boxes' union is tight, as for a
+    predicted object's hulls; each pair of proxies is then split into its steps and the
+    pairs whose own boxes overlap go to the narrowphase. The ego proxies are kept
+    between queries and resized and moved (then the tree refitted) when a query needs
+    as many as the last one. ``Hull`` objects are trusted as they are; other polygons
+    of one vertex count are validated all at once.
 
     Examples
     --------
@@ -208,33 +304,33 @@ class CollisionChecker:
         steps, per_step = self._parse(hulls)
         self.steps: tuple = tuple(steps)
         self.timed: bool = not (len(steps) == 1 and steps[0] is None)
-        # A Hull's vertices are validated CCW convex polygons already.
-        self._polys: list[list[np.ndarray]] = [
-            [h.vertices if type(h) is Hull else
-             as_polygon(h, f"hulls[{key!r}][{j}]" if self.timed else f"hulls[{j}]")
-             for j, h in enumerate(items)]
-            for key, items in zip(steps, per_step)
-        ]
-        self._prisms: dict[int, object] = {}  # fcl narrowphase: prism per hull code
-        self._broadphase = fa.Broadphase()
-        flat = [p for step in self._polys for p in step]
+        counts = [len(items) for items in per_step]
+        flat = [h for items in per_step for h in items]
         if len(flat) >= fa.MAX_CODES:
             raise ValueError(f"hulls holds {len(flat)} polygons, at most {fa.MAX_CODES - 1}")
-        self._step_of = np.repeat(np.arange(len(self._polys)), [len(s) for s in self._polys])
-        self._index_of = np.concatenate([np.arange(len(s)) for s in self._polys] + [[]]).astype(int)
-        self._hull_pad = _pad(flat) if flat and narrowphase == "sat" else None
-        if flat:
-            sizes = np.array([len(p) for p in flat])
-            starts = np.r_[0, np.cumsum(sizes)[:-1]]
-            allv = np.concatenate(flat)
-            self._lo = np.minimum.reduceat(allv, starts, axis=0)
-            self._hi = np.maximum.reduceat(allv, starts, axis=0)
-            if broadphase == "fcl":
-                codes = np.arange(len(flat))
-                proxies, zs = fa.aabb_objects(self._lo, self._hi, self._step_of, codes)
-                self._broadphase.add(proxies, codes.tolist(), zs)
-                self._broadphase.setup()
-        self._ego_pool: dict[tuple, tuple[fa.Broadphase, list]] = {}
+        self._counts = counts
+        self._step_of = np.repeat(np.arange(len(counts)), counts)
+        self._index_of = (np.arange(len(flat)) - np.repeat(np.cumsum([0] + counts[:-1]), counts)
+                          ).astype(np.int64)
+
+        def name_of(c: int) -> str:
+            if self.timed:
+                return f"hulls[{steps[self._step_of[c]]!r}][{self._index_of[c]}]"
+            return f"hulls[{c}]"
+
+        self._hull_pad, self._hull_sizes = _normalise(flat, name_of)
+        self._lo, self._hi = _bounds(self._hull_pad)
+        # Hull code (flat index) per (step, index within the step), -1 where missing.
+        self._table = np.full((len(counts), max(counts + [1])), -1, dtype=np.int64)
+        self._table[self._step_of, self._index_of] = np.arange(len(flat))
+        self._prisms: dict[int, object] = {}  # fcl narrowphase: prism per hull code
+        self._tree = None
+        self._ego_tree = None  # ego proxies, kept between queries
+        if flat and broadphase == "fcl":
+            track, first, last, plo, phi = _track_proxies(self._table, self._lo, self._hi,
+                                                          PROXY_STEPS)
+            self._proxy_track, self._proxy_first, self._proxy_last = track, first, last
+            self._tree = fa.ProxyTree(plo, phi, first, last, ego=False)
 
     @staticmethod
     def _parse(hulls: Sequence | Mapping) -> tuple[list, list]:
@@ -251,7 +347,8 @@ class CollisionChecker:
         items = list(hulls)
         if all(_is_hull_like(h) for h in items):
             return [None], [items]
-        if all(isinstance(h, (list, tuple)) and all(_is_hull_like(x) for x in h)
+        if all(isinstance(h, (list, tuple))
+               and all(type(x) is Hull or _is_hull_like(x) for x in h)
                for h in items) or all(isinstance(h, np.ndarray) and h.ndim == 3 for h in items):
             return list(range(len(items))), [list(h) for h in items]
         raise ValueError(
@@ -261,74 +358,16 @@ class CollisionChecker:
     @property
     def n_hulls(self) -> list[int]:
         """Number of hulls per time step."""
-        return [len(step) for step in self._polys]
+        return list(self._counts)
 
     def _hull_prism(self, code: int):
         obj = self._prisms.get(code)
         if obj is None:
-            s, j = int(self._step_of[code]), int(self._index_of[code])
             # Narrowphase pairs are known already: both prisms sit at z = 0, as in
             # `collides` (identification offsets in z made GST_INDEP miss overlaps).
-            obj = fa.prism_object(self._polys[s][j])
+            obj = fa.prism_object(self._hull_pad[code, : self._hull_sizes[code]])
             self._prisms[code] = obj
         return obj
-
-    @staticmethod
-    def _ego_arrays(polys: list | np.ndarray, name: str):
-        """Padded CCW ego vertices (n, K, 2) and, for same-size rectangles, their poses.
-
-        Returns ``(vertices, poses)`` with poses (n, 5) = (x, y, yaw, length, width) or
-        None when the footprints are not rectangles of one size.
-        """
-        n = len(polys)
-        if n >= fa.MAX_CODES:
-            raise ValueError(f"{name} holds {n} footprints, at most {fa.MAX_CODES - 1}")
-        arr = None
-        if isinstance(polys, np.ndarray):
-            arr = polys
-        else:
-            try:
-                arr = np.asarray(polys, dtype=np.float64)
-            except (TypeError, ValueError):
-                arr = None
-        poses = _rectangle_poses(arr) if arr is not None and arr.ndim == 3 else None
-        if poses is not None and np.ptp(poses[:, 3]) <= _RECT_TOL * poses[:, 3].max() and (
-            np.ptp(poses[:, 4]) <= _RECT_TOL * poses[:, 4].max()
-        ):
-            e0, e1 = arr[:, 1] - arr[:, 0], arr[:, 2] - arr[:, 1]
-            cw = e0[:, 0] * e1[:, 1] - e0[:, 1] * e1[:, 0] < 0
-            return np.where(cw[:, None, None], arr[:, ::-1], arr), poses
-        return _pad([as_polygon(p, f"{name}[{i}]") for i, p in enumerate(polys)]), None
-
-    def _ego_objects(self, vertices: np.ndarray, poses: np.ndarray | None, layers: np.ndarray):
-        """Ego objects in an FCL broadphase: (broadphase, objects); keys are slot indices.
-
-        Same-size rectangles reuse pooled ``fcl.Box`` objects, moved to their new poses;
-        other polygons become fresh prisms.
-        """
-        n = len(vertices)
-        if poses is not None:
-            size = (n, float(poses[0, 3]), float(poses[0, 4]), tuple(layers.tolist()))
-            pooled = self._ego_pool.get(size)
-            if pooled is None:
-                geom = fa.box_geometry(poses[0, 3], poses[0, 4])
-                objs, zs = fa.box_objects(geom, poses[:, :3], layers, np.arange(n), ego=True)
-                bp = fa.Broadphase()
-                bp.add(objs, list(range(n)), zs)
-                bp.setup()
-                self._ego_pool.clear()
-                self._ego_pool[size] = (bp, objs)
-                return bp, objs
-            bp, objs = pooled
-            fa.set_box_poses(objs, poses[:, :3], layers, np.arange(n), ego=True)
-            bp.update()
-            return bp, objs
-        objs = [fa.prism_object(v, layer=int(layers[i]), code=i, ego=True)
-                for i, v in enumerate(vertices)]
-        bp = fa.Broadphase()
-        bp.add(objs, list(range(n)))
-        bp.setup()
-        return bp, objs
 
     def _aabb_pairs(self, vertices: np.ndarray, layers: np.ndarray):
         """(hull codes, ego slots) whose axis-aligned boxes overlap, step by step (numpy)."""
@@ -348,45 +387,112 @@ class CollisionChecker:
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
         return np.concatenate(codes), np.concatenate(slots)
 
-    def _hits(self, polys, layers: np.ndarray, name: str) -> list[tuple[int, int, int]]:
-        """(ego slot, step index, hull index) of every colliding pair, sorted."""
+    def _tree_pairs(self, lo: np.ndarray, hi: np.ndarray, layers: np.ndarray,
+                    tracks: np.ndarray):
+        """(hull codes, ego slots) from the FCL trees, split into steps, boxes overlapping.
+
+        ``tracks`` (n,) groups the ego slots into trajectories (slot i is at step
+        ``layers[i]`` of trajectory ``tracks[i]``).
+        """
+        n = len(lo)
+        table = np.full((len(self._counts), int(tracks.max()) + 1), -1, dtype=np.int64)
+        table[layers, tracks] = np.arange(n)
+        track, first, last, plo, phi = _track_proxies(table, lo, hi, PROXY_STEPS)
+        # The ego proxies of the last query are resized and moved when they are as many.
+        if self._ego_tree is None or not self._ego_tree.move(plo, phi, first, last):
+            self._ego_tree = fa.ProxyTree(plo, phi, first, last, ego=True)
+        hp, ep = self._tree.candidate_pairs(self._ego_tree)
+        s0 = np.maximum(self._proxy_first[hp], first[ep])
+        s1 = np.minimum(self._proxy_last[hp], last[ep])
+        width = int((s1 - s0).max()) if len(s0) else 0
+        if width > 1:
+            span = s0[:, None] + np.arange(width)
+            rows, k = np.nonzero(span < s1[:, None])
+            hp, ep, s0 = hp[rows], ep[rows], span[rows, k]
+        else:
+            keep = s0 < s1  # proxies of different steps never overlap in z; a guard
+            hp, ep, s0 = hp[keep], ep[keep], s0[keep]
+        codes = self._table[s0, self._proxy_track[hp]]
+        slots = table[s0, track[ep]]
+        keep = (codes >= 0) & (slots >= 0)
+        codes, slots = codes[keep], slots[keep]
+        h_lo, h_hi, e_lo, e_hi = self._lo[codes], self._hi[codes], lo[slots], hi[slots]
+        keep = ((e_lo[:, 0] <= h_hi[:, 0]) & (e_lo[:, 1] <= h_hi[:, 1])
+                & (e_hi[:, 0] >= h_lo[:, 0]) & (e_hi[:, 1] >= h_lo[:, 1]))
+        return codes[keep], slots[keep]
+
+    def _meet(self, ego: np.ndarray, codes: np.ndarray) -> np.ndarray:
+        """Whether ego polygons (B, K, 2) meet hulls ``codes`` (B,), exactly.
+
+        A sufficient test settles most overlapping pairs cheaply: a vertex of the ego
+        polygon, or its vertex mean, lies in the hull, or in the convex polygon of
+        every fourth hull vertex (which the hull holds) when all hulls have 32 or more
+        vertices. The pairs left go through the separating-axis test
+        :func:`~uncertain_objects.geometry.meet_many`, where touching and gaps of 1e-12
+        relative count as meeting.
+        """
+        unique, inverse = np.unique(codes, return_inverse=True)
+        k_hull = self._hull_pad.shape[1]
+        coarse = k_hull >= 32 and bool((self._hull_sizes == k_hull).all())
+        pad = self._hull_pad[unique, ::4] if coarse else self._hull_pad[unique]
+        e = np.concatenate((pad[:, 1:], pad[:, :1]), axis=1) - pad
+        # Edge lines as columns (nx, ny, c): n outward, not normalised; padding edges
+        # give zeros. Kept (3, edges) so that the reductions run over the last axis.
+        line = np.empty((len(unique), 3, pad.shape[1]))
+        line[:, 0] = e[..., 1]
+        line[:, 1] = -e[..., 0]
+        line[:, 2] = e[..., 0] * pad[..., 1] - e[..., 1] * pad[..., 0]
+        k = ego.shape[1]
+        points = np.ones((len(codes), k + 1, 3))  # homogeneous ego vertices and mean
+        points[:, :k, :2] = ego
+        points[:, k, :2] = ego.sum(axis=1) / k
+        # A point with n . p + c <= 0 on every edge (one gather, one batched product).
+        side = np.matmul(points, line[inverse])  # (B, points, edges)
+        hit = (side <= 0.0).all(axis=2).any(axis=1)
+        rest = np.flatnonzero(~hit)
+        if len(rest):
+            hit[rest] = meet_many(ego[rest], self._hull_pad[codes[rest]], 1e-12)
+        return hit
+
+    def _hits(self, polys, layers: np.ndarray, tracks: np.ndarray,
+              name_of: Callable[[int], str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(ego slots, step indices, hull indices) of every colliding pair, sorted."""
+        empty = np.zeros(0, dtype=np.int64)
         if len(polys) == 0:
-            return []
-        ego_pad, poses = self._ego_arrays(polys, name)
+            return empty, empty, empty
+        if len(polys) >= fa.MAX_CODES:
+            raise ValueError(f"{name_of(0)[:-3]} and the rest: {len(polys)} footprints, "
+                             f"at most {fa.MAX_CODES - 1}")
+        ego_pad, ego_sizes = _normalise(polys, name_of)
         if len(self._step_of) == 0:
-            return []
+            return empty, empty, empty
         if self.broadphase == "numpy":
             codes, slots = self._aabb_pairs(ego_pad, layers)
         else:
-            bp, objs = self._ego_objects(ego_pad, poses, layers)
-            pairs = np.array(self._broadphase.candidate_pairs(bp), dtype=np.int64).reshape(-1, 2)
-            codes, slots = pairs[:, 0], pairs[:, 1]
-        # Separate slabs keep steps apart; the check is kept as a guard.
-        same = self._step_of[codes] == layers[slots]
-        codes, slots = codes[same], slots[same]
+            codes, slots = self._tree_pairs(*_bounds(ego_pad), layers, tracks)
         if self.narrowphase == "sat":
             hit = np.zeros(len(codes), dtype=bool)
             for b in range(0, len(codes), _SAT_BLOCK):
-                c, e = codes[b:b + _SAT_BLOCK], slots[b:b + _SAT_BLOCK]
-                # Touching counts as meeting; round-off of 1e-12 relative counts too.
-                hit[b:b + _SAT_BLOCK] = meet_many(ego_pad[e], self._hull_pad[c], 1e-12)
+                hit[b:b + _SAT_BLOCK] = self._meet(ego_pad[slots[b:b + _SAT_BLOCK]],
+                                                   codes[b:b + _SAT_BLOCK])
         else:
-            # Ego prisms at z = 0, not the pooled, z-offset fcl.Box objects: python-fcl
-            # 0.7's GST_INDEP solver missed real overlaps of both (0.24 m and 0.64 m
+            # Ego prisms at z = 0, never z-offset or fcl.Box objects: python-fcl 0.7's
+            # GST_INDEP solver missed real overlaps of both (0.24 m and 0.64 m
             # penetrations, found by tests/test_checker.py::test_query_property), while
             # prisms placed as in `collides` agree with shapely on every tested pair.
             ego_prisms: dict[int, object] = {}
 
             def ego_prism(e: int):
                 if e not in ego_prisms:
-                    ego_prisms[e] = fa.prism_object(as_polygon(polys[e], f"{name}[{e}]"))
+                    ego_prisms[e] = fa.prism_object(ego_pad[e, : ego_sizes[e]])
                 return ego_prisms[e]
 
             hit = np.array([fa.collide(ego_prism(e), self._hull_prism(c))
                             for c, e in zip(codes.tolist(), slots.tolist())], dtype=bool)
         codes, slots = codes[hit], slots[hit]
-        return sorted(zip(slots.tolist(), self._step_of[codes].tolist(),
-                          self._index_of[codes].tolist()))
+        step, index = self._step_of[codes], self._index_of[codes]
+        order = np.lexsort((index, step, slots))
+        return slots[order], step[order], index[order]
 
     def query(self, ego_polygons: Sequence, step: object = None) -> np.ndarray:
         """Which ego polygons meet which hulls.
@@ -413,10 +519,11 @@ class CollisionChecker:
                 raise ValueError(f"step is only for time-indexed checkers, got {step!r}")
             s = 0
         polys = self._ego_list(ego_polygons, "ego_polygons")
-        out = np.zeros((len(polys), len(self._polys[s])), dtype=bool)
+        out = np.zeros((len(polys), self._counts[s]), dtype=bool)
         layers = np.full(len(polys), s)
-        for slot, _, j in self._hits(polys, layers, "ego_polygons"):
-            out[slot, j] = True
+        slots, _, index = self._hits(polys, layers, np.arange(len(polys)),
+                                     lambda i: f"ego_polygons[{i}]")
+        out[slots, index] = True
         return out
 
     @staticmethod
@@ -467,10 +574,16 @@ class CollisionChecker:
         else:
             flat = [_vertices_of(p) for tr in trajs for p in tr]
         layers = np.tile(np.arange(n_steps), n_traj)
+        tracks = np.repeat(np.arange(n_traj), n_steps)
+        slots, step, index = self._hits(
+            flat, layers, tracks,
+            lambda k: f"ego_footprints[{k // n_steps}][{k % n_steps}]")
+        traj = slots // max(n_steps, 1)
         by_step = np.zeros((n_traj, n_steps), dtype=bool)
-        hits: list[list] = [[] for _ in range(n_traj)]
-        for slot, s, j in self._hits(flat, layers, "ego_footprints"):
-            i = slot // n_steps
-            by_step[i, s] = True
-            hits[i].append((self.steps[s] if self.timed else s, j))
+        by_step[traj, step] = True
+        keys = list(self.steps) if self.timed else list(range(n_steps))
+        key = [keys[t] for t in step.tolist()]
+        ends = np.searchsorted(traj, np.arange(1, n_traj + 1)).tolist()
+        pairs = list(zip(key, index.tolist()))
+        hits = [pairs[a:b] for a, b in zip([0] + ends[:-1], ends)]
         return TrajectoryCollisions(by_step.any(axis=1), by_step, hits)

@@ -1,24 +1,27 @@
 """The one module that touches python-fcl.
 
 2-D polygons become convex prisms (``fcl.Convex``) of height :data:`PRISM_HEIGHT`
-standing on the plane z = 0; rectangles may also be ``fcl.Box`` objects. Every query
-builds a fresh ``CollisionRequest`` and ``CollisionResult`` (a reused result keeps the
-contacts of earlier queries) with the GJK solver pinned to :data:`GJK_SOLVER`.
+standing on the plane z = 0. Every narrowphase query builds a fresh
+``CollisionRequest`` and ``CollisionResult`` (a reused result keeps the contacts of
+earlier queries) with the GJK solver pinned to :data:`GJK_SOLVER`, on prisms placed at
+z = 0 only: python-fcl 0.7's GST_INDEP solver misses real overlaps of ``fcl.Box``
+objects and of objects with small z offsets.
 
-Time layers: a planner checks hulls and ego footprints per time step. Step ``t`` lives
-in its own slab of z, ``[t * LAYER_SPACING, t * LAYER_SPACING + PRISM_HEIGHT]``, so one
-broadphase over all steps never pairs objects of different steps. Objects in a
-:class:`Broadphase` are told apart in its callbacks by a small per-object z offset (the
-callback receives fresh wrappers, not the registered Python objects): hull objects sit
-``code * Z_CODE_STEP`` above their slab, ego objects ``(code + 1) * Z_CODE_STEP`` below,
-both far less than the prism height, so the slabs still overlap fully in z.
+Broadphase: :class:`ProxyTree` holds axis-aligned ``fcl.Box`` proxies in an FCL dynamic
+AABB tree; they take part in broadphase queries only, never in a narrowphase. Time
+layers: step ``t`` lives in its own slab of z, ``[t * LAYER_SPACING, t * LAYER_SPACING +
+PRISM_HEIGHT]``; a proxy for steps ``a .. b - 1`` spans the slabs of those steps, so one
+tree-against-tree query pairs only proxies whose step ranges share a step. Proxies are
+told apart in the tree's callback by a small z offset of their centre (the callback
+receives fresh wrappers, not the registered Python objects): hull-side proxies sit
+``code * Z_CODE_STEP`` above their range's centre, ego-side ones ``(code + 1) *
+Z_CODE_STEP`` below, both far less than the slab gap.
 
 The rest of the library speaks numpy and shapely; python-fcl's camelCase stays here.
 """
 
 from __future__ import annotations
 
-from collections.abc import Hashable
 from functools import lru_cache
 
 import fcl
@@ -72,9 +75,6 @@ def convex_prism(vertices: np.ndarray, height: float = PRISM_HEIGHT) -> fcl.Conv
     return fcl.Convex(list(verts), num_faces, faces)
 
 
-def box_geometry(length: float, width: float, height: float = PRISM_HEIGHT) -> fcl.Box:
-    """An fcl box of the given extents [m], centred at its origin."""
-    return fcl.Box(float(length), float(width), float(height))
 
 
 def layer_bases(layers: np.ndarray, codes: np.ndarray, ego: bool) -> np.ndarray:
@@ -100,48 +100,6 @@ def prism_object(vertices: np.ndarray, layer: int = 0, code: int = 0,
     return fcl.CollisionObject(geom, tf)
 
 
-def _box_transforms(poses: np.ndarray, layers: np.ndarray, codes: np.ndarray,
-                    ego: bool) -> tuple[np.ndarray, np.ndarray]:
-    poses = np.asarray(poses, dtype=np.float64)
-    n = len(poses)
-    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
-    rot = np.zeros((n, 3, 3))
-    rot[:, 0, 0], rot[:, 0, 1], rot[:, 1, 0], rot[:, 1, 1] = c, -s, s, c
-    rot[:, 2, 2] = 1.0
-    trans = np.empty((n, 3))
-    trans[:, :2] = poses[:, :2]
-    trans[:, 2] = layer_bases(layers, codes, ego) + 0.5 * PRISM_HEIGHT
-    return rot, trans
-
-
-def box_objects(geometry: fcl.Box, poses: np.ndarray, layers: np.ndarray, codes: np.ndarray,
-                ego: bool = False) -> tuple[list[fcl.CollisionObject], np.ndarray]:
-    """Objects sharing one box geometry at poses (N, 3) = (x, y, yaw), with their z (N,)."""
-    rot, trans = _box_transforms(poses, layers, codes, ego)
-    objs = [fcl.CollisionObject(geometry, fcl.Transform(r, t)) for r, t in zip(rot, trans)]
-    return objs, trans[:, 2]
-
-
-def set_box_poses(objects: list[fcl.CollisionObject], poses: np.ndarray, layers: np.ndarray,
-                  codes: np.ndarray, ego: bool = False) -> None:
-    """Move box objects to poses (N, 3) = (x, y, yaw) without rebuilding them."""
-    rot, trans = _box_transforms(poses, layers, codes, ego)
-    for obj, r, t in zip(objects, rot, trans):
-        obj.setTransform(fcl.Transform(r, t))
-
-
-def aabb_objects(lo: np.ndarray, hi: np.ndarray, layers: np.ndarray,
-                 codes: np.ndarray) -> tuple[list[fcl.CollisionObject], np.ndarray]:
-    """Hull proxies: axis-aligned boxes spanning [lo, hi] (N, 2), with their z (N,)."""
-    ext = np.maximum(np.asarray(hi, float) - np.asarray(lo, float), 1e-9)
-    centre = np.empty((len(ext), 3))
-    centre[:, :2] = 0.5 * (np.asarray(hi, float) + np.asarray(lo, float))
-    centre[:, 2] = layer_bases(layers, codes, False) + 0.5 * PRISM_HEIGHT
-    objs = [fcl.CollisionObject(fcl.Box(ex, ey, PRISM_HEIGHT), fcl.Transform(centre[i]))
-            for i, (ex, ey) in enumerate(ext.tolist())]
-    return objs, centre[:, 2]
-
-
 def collide(o1: fcl.CollisionObject, o2: fcl.CollisionObject) -> bool:
     """Narrowphase collision of two objects, with a fresh request and result."""
     request = fcl.CollisionRequest(num_max_contacts=1, enable_contact=False,
@@ -156,63 +114,116 @@ def collide_polygons(a: np.ndarray, b: np.ndarray) -> bool:
     return collide(prism_object(a), prism_object(b))
 
 
-class Broadphase:
-    """An FCL dynamic AABB tree over keyed objects.
 
-    Objects must be made by this module's ``*_object(s)`` functions with a (layer, code,
-    ego) that is unique per object: the callback identifies objects by their z.
+
+class ProxyTree:
+    """Axis-aligned proxy boxes over time-step ranges in an FCL dynamic AABB tree.
+
+    Parameters
+    ----------
+    lo, hi : numpy.ndarray, shape (N, 2)
+        Corners of each proxy's box in x and y [m]. Boxes are grown by a relative
+        1e-9 so that FCL's round-off never drops a touching pair.
+    first, last : numpy.ndarray of int, shape (N,)
+        Each proxy covers time steps ``first .. last - 1`` (``last > first``).
+    ego : bool
+        Which side of a tree-against-tree query the proxies are on (their z offsets
+        differ in sign, so the two sides never share an identification z).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, lo: np.ndarray, hi: np.ndarray, first: np.ndarray, last: np.ndarray,
+                 ego: bool = False) -> None:
+        self._ego = ego
+        ext, centre = self._layout(lo, hi, first, last)
+        box, obj = fcl.Box, fcl.CollisionObject
+        self._boxes = [box(ex, ey, ez) for ex, ey, ez in ext.tolist()]
+        objects = []
+        for g, c in zip(self._boxes, centre):
+            o = obj(g)
+            o.setTranslation(c)
+            objects.append(o)
+        self._objects = objects
+        self._index(centre[:, 2])
         self._manager = fcl.DynamicAABBTreeCollisionManager()
-        self._keys: dict[float, Hashable] = {}
-        self._objects: list[fcl.CollisionObject] = []
+        if objects:
+            self._manager.registerObjects(objects)
+            self._manager.setup()
 
-    def add(self, objects: list[fcl.CollisionObject], keys: list[Hashable],
-            zs: np.ndarray | None = None) -> None:
-        """Register objects with their keys (call :meth:`setup` afterwards).
+    def _layout(self, lo, hi, first, last) -> tuple[np.ndarray, np.ndarray]:
+        """Extents and centres (N, 3) of the proxies' boxes, identification z included."""
+        lo = np.asarray(lo, dtype=np.float64).reshape(-1, 2)
+        hi = np.asarray(hi, dtype=np.float64).reshape(-1, 2)
+        n = len(lo)
+        if n >= MAX_CODES:
+            raise ValueError(f"a proxy tree holds at most {MAX_CODES - 1} boxes, got {n}")
+        first = np.asarray(first, dtype=np.int64)
+        last = np.asarray(last, dtype=np.int64)
+        codes = np.arange(n)
+        grow = 1e-9 * (1.0 + np.maximum(np.abs(lo), np.abs(hi)))
+        ext = np.empty((n, 3))
+        ext[:, :2] = np.maximum(hi - lo, 0.0) + 2.0 * grow
+        ext[:, 2] = (last - first - 1) * LAYER_SPACING + PRISM_HEIGHT
+        centre = np.empty((n, 3))
+        centre[:, :2] = 0.5 * (lo + hi)
+        offset = -(codes + 1) * Z_CODE_STEP if self._ego else codes * Z_CODE_STEP
+        centre[:, 2] = 0.5 * (first + last - 1) * LAYER_SPACING + 0.5 * PRISM_HEIGHT + offset
+        return ext, centre
 
-        ``zs`` are the objects' translation z as set (read back from FCL when omitted).
+    def _index(self, z: np.ndarray) -> None:
+        # Callback z values are looked up here (python-fcl returns the exact doubles).
+        self._order = np.argsort(z, kind="stable")
+        self._z_sorted = z[self._order]
+        if len(z) > 1 and (np.diff(self._z_sorted) == 0).any():
+            raise ValueError("two proxies share an identification z")
+
+    def move(self, lo: np.ndarray, hi: np.ndarray, first: np.ndarray, last: np.ndarray) -> bool:
+        """Resize and move the proxies to new boxes, as many as before, and refit the tree.
+
+        Returns False, changing nothing, when the number of boxes differs.
         """
-        if len(objects) != len(keys):
-            raise ValueError(f"objects and keys differ in length: {len(objects)} != {len(keys)}")
-        if zs is None:
-            zs = [float(obj.getTranslation()[2]) for obj in objects]
-        else:
-            zs = np.asarray(zs, dtype=np.float64).tolist()
-        before = len(self._keys)
-        self._keys.update(zip(zs, keys))
-        if len(self._keys) != before + len(objects):
-            raise ValueError("two objects share an identification z")
-        self._objects.extend(objects)
-        self._manager.registerObjects(objects)
-
-    def setup(self) -> None:
-        """Build the tree after registration."""
-        self._manager.setup()
-
-    def update(self) -> None:
-        """Refit the tree after objects were moved with :func:`set_box_poses`."""
-        self._manager.update()
+        if len(lo) != len(self._objects):
+            return False
+        ext, centre = self._layout(lo, hi, first, last)
+        for g, o, e, c in zip(self._boxes, self._objects, ext.tolist(), centre):
+            g.side = e
+            g.computeLocalAABB()
+            o.setTranslation(c)  # recomputes the object's AABB from the box's
+        self._index(centre[:, 2])
+        if self._objects:
+            self._manager.update()
+        return True
 
     def __len__(self) -> int:
         return len(self._objects)
 
-    def candidate_pairs(self, other: Broadphase) -> list[tuple[Hashable, Hashable]]:
-        """Key pairs (key in self, key in other) whose AABBs overlap."""
-        if not self._objects or not other._objects:
-            return []
-        pairs: list[tuple[Hashable, Hashable]] = []
-        mine, theirs = self._keys, other._keys
+    def _lookup(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        i = np.minimum(np.searchsorted(self._z_sorted, z), len(self._z_sorted) - 1)
+        return self._order[i], self._z_sorted[i] == z
 
-        def callback(o1: fcl.CollisionObject, o2: fcl.CollisionObject, data: list) -> bool:
-            z1 = float(o1.getTranslation()[2])
-            z2 = float(o2.getTranslation()[2])
-            if z1 in mine and z2 in theirs:
-                data.append((mine[z1], theirs[z2]))
-            else:
-                data.append((mine[z2], theirs[z1]))
+    def candidate_pairs(self, other: ProxyTree) -> tuple[np.ndarray, np.ndarray]:
+        """Indices (into self, into other) of proxy pairs whose boxes overlap."""
+        if not self._objects or not other._objects:
+            empty = np.zeros(0, dtype=np.int64)
+            return empty, empty
+        zs: list = []
+        append = zs.append
+
+        def callback(o1: fcl.CollisionObject, o2: fcl.CollisionObject, _data) -> bool:
+            append(o1.getTranslation()[2])
+            append(o2.getTranslation()[2])
             return False
 
-        self._manager.collide(other._manager, pairs, callback)
-        return pairs
+        self._manager.collide(other._manager, None, callback)
+        z = np.array(zs, dtype=np.float64).reshape(-1, 2)
+        # FCL passes (own, other); accept either order all the same.
+        a, a_ok = self._lookup(z[:, 0])
+        b, b_ok = other._lookup(z[:, 1])
+        if not (a_ok & b_ok).all():
+            a2, a2_ok = self._lookup(z[:, 1])
+            b2, b2_ok = other._lookup(z[:, 0])
+            swap = ~(a_ok & b_ok)
+            if not (a2_ok & b2_ok)[swap].all():
+                raise RuntimeError("FCL reported an object that is in neither tree")
+            a = np.where(swap, a2, a)
+            b = np.where(swap, b2, b)
+        return a.astype(np.int64), b.astype(np.int64)

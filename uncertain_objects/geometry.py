@@ -137,6 +137,55 @@ def as_polygon(obj: object, name: str = "polygon") -> np.ndarray:
     return np.ascontiguousarray(v, dtype=np.float64)
 
 
+def as_polygons(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Batch fast path of :func:`as_polygon` for polygons of one vertex count.
+
+    Parameters
+    ----------
+    v : array_like, shape (N, K, 2)
+        Candidate polygons [m], either orientation.
+
+    Returns
+    -------
+    polygons : numpy.ndarray, shape (N, K, 2)
+        Row i equals ``as_polygon(v[i])`` wherever ``ok[i]``.
+    ok : numpy.ndarray of bool, shape (N,)
+        Rows that are finite, strictly convex (no repeated or collinear vertices) and
+        wind once, with a margin over :func:`as_polygon`'s tolerances so that both
+        decide alike; the other rows must go through :func:`as_polygon`, which
+        normalises them or says what is wrong.
+    """
+    v = np.asarray(v, dtype=np.float64)
+    if v.ndim != 3 or v.shape[2] != 2:
+        raise ValueError(f"polygons must have shape (N, K, 2), got shape {v.shape}")
+    n, k = v.shape[:2]
+    if n == 0 or k < 3:
+        return v, np.zeros(n, dtype=bool)
+    finite = np.isfinite(v).all(axis=(1, 2))
+    if not finite.all():
+        v = np.where(finite[:, None, None], v, 0.0)
+    e = np.concatenate((v[:, 1:], v[:, :1]), axis=1) - v
+    scale = np.abs(e).max(axis=(1, 2))
+    area2 = (v[..., 0] * e[..., 1] - v[..., 1] * e[..., 0]).sum(axis=1)
+    ok = finite & (np.abs(area2) > 4.0 * _REL_TOL * scale * scale)
+    cw = area2 < 0
+    if cw.any():
+        v = np.where(cw[:, None, None], v[:, ::-1], v)
+        e = np.concatenate((v[:, 1:], v[:, :1]), axis=1) - v
+    e_in = np.concatenate((e[:, -1:], e[:, :-1]), axis=1)
+    cross = e_in[..., 0] * e[..., 1] - e_in[..., 1] * e[..., 0]
+    e2 = e[..., 0] * e[..., 0] + e[..., 1] * e[..., 1]  # not .sum(axis=2): slow for 2
+    e2_in = np.concatenate((e2[:, -1:], e2[:, :-1]), axis=1)
+    tol = _REL_TOL * np.sqrt(e2_in * e2)
+    # Strict corners (no repeated vertex either: a zero edge gives cross = tol = 0).
+    ok &= (cross > 4.0 * tol).all(axis=1) & (tol > 0).all(axis=1)
+    angles = np.arctan2(e[..., 1], e[..., 0])
+    turns = np.count_nonzero(np.concatenate((angles[:, 1:], angles[:, :1]), axis=1) < angles,
+                             axis=1)
+    ok &= turns <= 1
+    return np.ascontiguousarray(v), ok
+
+
 def convex_hull_points(points: np.ndarray) -> np.ndarray:
     """Counter-clockwise convex hull of a 2-D point set (Andrew's monotone chain).
 
