@@ -218,6 +218,13 @@ def _is_hull_like(x: object) -> bool:
     return arr.ndim == 2 and arr.shape[1] == 2
 
 
+def _all_polygons(items: Sequence) -> bool:
+    """Whether every item is a polygon (Hulls recognised at C speed)."""
+    if set(map(type, items)) <= {Hull}:
+        return True
+    return all(_is_hull_like(x) for x in items)
+
+
 def _vertices_of(p: object) -> object:
     """An object's ``.vertices`` array if it has one (so rectangles stack), else itself."""
     v = getattr(p, "vertices", None)
@@ -347,9 +354,9 @@ class CollisionChecker:
         items = list(hulls)
         if all(_is_hull_like(h) for h in items):
             return [None], [items]
-        if all(isinstance(h, (list, tuple))
-               and all(type(x) is Hull or _is_hull_like(x) for x in h)
-               for h in items) or all(isinstance(h, np.ndarray) and h.ndim == 3 for h in items):
+        if all(isinstance(h, (list, tuple)) and _all_polygons(h) for h in items) or all(
+            isinstance(h, np.ndarray) and h.ndim == 3 for h in items
+        ):
             return list(range(len(items))), [list(h) for h in items]
         raise ValueError(
             "hulls must be a sequence of polygons or one sequence of polygons per time step"
