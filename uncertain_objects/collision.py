@@ -276,16 +276,15 @@ class CollisionChecker:
 
     Notes
     -----
-    Hulls and ego footprints enter FCL dynamic AABB trees as axis-aligned proxy boxes.
-    Time steps live in separate z slabs (see :mod:`uncertain_objects.fcl_adapter`), so
-    one tree serves all of them and one tree-against-tree query per check finds every
-    candidate pair. A proxy covers up to :data:`PROXY_STEPS` consecutive steps of one
-    hull index (or of one ego trajectory) when their boxes' union is tight, as for a
-    predicted object's hulls; each pair of proxies is then split into its steps and the
-    pairs whose own boxes overlap go to the narrowphase. The ego proxies are kept
-    between queries and resized and moved (then the tree refitted) when a query needs
-    as many as the last one. ``Hull`` objects are trusted as they are; other polygons
-    of one vertex count are validated all at once.
+    Hulls enter an FCL dynamic AABB tree as axis-aligned proxy boxes, and each ego
+    proxy box is queried against it. Time steps live in separate z slabs (see
+    :mod:`uncertain_objects.fcl_adapter`), so one tree serves all of them. A proxy
+    covers up to :data:`PROXY_STEPS` consecutive steps of one hull index (or of one ego
+    trajectory) when their boxes' union is tight, as for a predicted object's hulls;
+    each pair of proxies is then split into its steps and the pairs whose own boxes
+    overlap go to the narrowphase. The ego proxies are kept between queries and resized
+    and moved when a query needs as many as the last one. ``Hull`` objects are trusted
+    as they are; other polygons of one vertex count are validated all at once.
 
     Examples
     --------

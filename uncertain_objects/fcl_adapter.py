@@ -7,15 +7,16 @@ earlier queries) with the GJK solver pinned to :data:`GJK_SOLVER`, on prisms pla
 z = 0 only: python-fcl 0.7's GST_INDEP solver misses real overlaps of ``fcl.Box``
 objects and of objects with small z offsets.
 
-Broadphase: :class:`ProxyTree` holds axis-aligned ``fcl.Box`` proxies in an FCL dynamic
-AABB tree; they take part in broadphase queries only, never in a narrowphase. Time
-layers: step ``t`` lives in its own slab of z, ``[t * LAYER_SPACING, t * LAYER_SPACING +
-PRISM_HEIGHT]``; a proxy for steps ``a .. b - 1`` spans the slabs of those steps, so one
-tree-against-tree query pairs only proxies whose step ranges share a step. Proxies are
-told apart in the tree's callback by a small z offset of their centre (the callback
-receives fresh wrappers, not the registered Python objects): hull-side proxies sit
-``code * Z_CODE_STEP`` above their range's centre, ego-side ones ``(code + 1) *
-Z_CODE_STEP`` below, both far less than the slab gap.
+Broadphase: :class:`ProxyTree` holds axis-aligned ``fcl.Box`` proxies, the hull side's
+in an FCL dynamic AABB tree that each ego-side proxy is queried against; proxies take
+part in broadphase queries only, never in a narrowphase. Time layers: step ``t`` lives
+in its own slab of z, ``[t * LAYER_SPACING, t * LAYER_SPACING + PRISM_HEIGHT]``; a proxy
+for steps ``a .. b - 1`` spans the slabs of those steps, so a query pairs only proxies
+whose step ranges share a step. Proxies are told apart in the tree's callback by a
+small z offset of their centre (the callback receives fresh wrappers, not the
+registered Python objects): hull-side proxies sit ``code * Z_CODE_STEP`` above their
+range's centre, ego-side ones ``(code + 1) * Z_CODE_STEP`` below, both far less than
+the slab gap.
 
 The rest of the library speaks numpy and shapely; python-fcl's camelCase stays here.
 """
@@ -127,8 +128,9 @@ class ProxyTree:
     first, last : numpy.ndarray of int, shape (N,)
         Each proxy covers time steps ``first .. last - 1`` (``last > first``).
     ego : bool
-        Which side of a tree-against-tree query the proxies are on (their z offsets
-        differ in sign, so the two sides never share an identification z).
+        Which side of a query the proxies are on (their z offsets differ in sign, so
+        the two sides never share an identification z). Ego-side proxies are only
+        queried against a hull-side tree, one by one, and are not put in a tree.
     """
 
     def __init__(self, lo: np.ndarray, hi: np.ndarray, first: np.ndarray, last: np.ndarray,
@@ -144,8 +146,10 @@ class ProxyTree:
             objects.append(o)
         self._objects = objects
         self._index(centre[:, 2])
-        self._manager = fcl.DynamicAABBTreeCollisionManager()
-        if objects:
+        self._z = centre[:, 2]
+        self._manager = None
+        if objects and not ego:
+            self._manager = fcl.DynamicAABBTreeCollisionManager()
             self._manager.registerObjects(objects)
             self._manager.setup()
 
@@ -177,7 +181,7 @@ class ProxyTree:
             raise ValueError("two proxies share an identification z")
 
     def move(self, lo: np.ndarray, hi: np.ndarray, first: np.ndarray, last: np.ndarray) -> bool:
-        """Resize and move the proxies to new boxes, as many as before, and refit the tree.
+        """Resize and move the proxies to new boxes, as many as before (a tree is refitted).
 
         Returns False, changing nothing, when the number of boxes differs.
         """
@@ -189,7 +193,8 @@ class ProxyTree:
             g.computeLocalAABB()
             o.setTranslation(c)  # recomputes the object's AABB from the box's
         self._index(centre[:, 2])
-        if self._objects:
+        self._z = centre[:, 2]
+        if self._manager is not None:
             self._manager.update()
         return True
 
@@ -201,29 +206,34 @@ class ProxyTree:
         return self._order[i], self._z_sorted[i] == z
 
     def candidate_pairs(self, other: ProxyTree) -> tuple[np.ndarray, np.ndarray]:
-        """Indices (into self, into other) of proxy pairs whose boxes overlap."""
+        """Indices (into self, into other) of proxy pairs whose boxes overlap.
+
+        Each of the other side's proxies is queried against this tree (a hull-side
+        one), so the callback reads only the z of the tree's object.
+        """
         if not self._objects or not other._objects:
             empty = np.zeros(0, dtype=np.int64)
             return empty, empty
+        if self._manager is None:
+            raise ValueError("candidate pairs are found from the hull-side (ego=False) tree")
         zs: list = []
         append = zs.append
+        query_z = [0.0]  # z of the object being queried
 
         def callback(o1: fcl.CollisionObject, o2: fcl.CollisionObject, _data) -> bool:
-            append(o1.getTranslation()[2])
-            append(o2.getTranslation()[2])
+            z = o1.getTranslation()[2]
+            # FCL passes (tree object, query object); accept the other order all the same.
+            append(o2.getTranslation()[2] if z == query_z[0] else z)
             return False
 
-        self._manager.collide(other._manager, None, callback)
-        z = np.array(zs, dtype=np.float64).reshape(-1, 2)
-        # FCL passes (own, other); accept either order all the same.
-        a, a_ok = self._lookup(z[:, 0])
-        b, b_ok = other._lookup(z[:, 1])
-        if not (a_ok & b_ok).all():
-            a2, a2_ok = self._lookup(z[:, 1])
-            b2, b2_ok = other._lookup(z[:, 0])
-            swap = ~(a_ok & b_ok)
-            if not (a2_ok & b2_ok)[swap].all():
-                raise RuntimeError("FCL reported an object that is in neither tree")
-            a = np.where(swap, a2, a)
-            b = np.where(swap, b2, b)
-        return a.astype(np.int64), b.astype(np.int64)
+        collide = self._manager.collide
+        counts = []
+        for obj, z in zip(other._objects, other._z.tolist()):
+            query_z[0] = z
+            before = len(zs)
+            collide(obj, None, callback)
+            counts.append(len(zs) - before)
+        own, found = self._lookup(np.array(zs, dtype=np.float64))
+        if not found.all():
+            raise RuntimeError("FCL reported an object that is not in the tree")
+        return own.astype(np.int64), np.repeat(np.arange(len(other._objects)), counts)
