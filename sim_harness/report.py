@@ -155,7 +155,8 @@ def pareto_plot(summary: dict, path: Path) -> None:
         # A legend, not labels at the points: settings often share a point.
         ax.errorbar(x, y, xerr=xerr, yerr=[[y - yl], [yh - y]], fmt=markers[i % len(markers)],
                     capsize=3, alpha=0.8, label=s["setting"].replace("/", " "))
-    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
     ax.set_xlabel("progress relative to the oracle planner (same seeds)")
     ax.set_ylabel("collision rate per episode")
     ax.grid(alpha=0.3)
