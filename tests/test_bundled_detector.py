@@ -56,3 +56,27 @@ def test_calibrated_hull_of_a_raw_detection(det):
     wider = det.calibrator.hull(box, 0.95)
     assert wider.level >= hull.level
     assert wider.polygon.buffer(1e-9).contains(hull.polygon)
+
+
+def test_every_shipped_weights_file_loads_and_runs():
+    """Each bundled configuration loads under its registry key and detects on a real scan,
+    so shipped weights and the code's configurations cannot drift apart."""
+    import json
+
+    from detector import load_detector
+    from detector.api import WEIGHTS_DIR
+    from detector.model.configs import REGISTRY
+
+    shipped = sorted(p.stem for p in WEIGHTS_DIR.glob("*.pt"))
+    assert "l1_dropout" in shipped and "baseline" in shipped
+    provenance = json.loads((WEIGHTS_DIR / "weights.json").read_text())
+    points, _, _ = _frame("000000")
+    for key in shipped:
+        assert key in REGISTRY and key in provenance, key
+        det = load_detector(key, device="cpu")
+        assert det.config.key == key
+        boxes = det.detect(points, T=2)
+        assert len(boxes) > 0 and np.isfinite(boxes.mean).all(), key
+    # Anch. Dropout is an inference mode of Dropout Head's weights.
+    if "dropout_head" in shipped:
+        assert load_detector("anch_dropout", device="cpu").config.key == "anch_dropout"
