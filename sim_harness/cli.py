@@ -54,6 +54,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--risk-top-k", type=int, default=3,
                    help="safe candidates scored with risk_bound (0: none, 1: report only, "
                    "default 3)")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the episodes already in OUT/journal.jsonl and run only the "
+                   "missing ones (without it the journal starts afresh)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -94,8 +97,12 @@ def run(args: argparse.Namespace) -> int:
     except (HullUnavailable, PerceptionUnavailable) as exc:
         raise CommandError(str(exc)) from None
     seeds = list(range(args.seed, args.seed + args.episodes))
+    journal = args.out / "journal.jsonl"
+    if not args.resume:
+        journal.unlink(missing_ok=True)
     rows, timings = run_sweep(settings, seeds, backend=args.backend, workers=args.workers,
-                              progress=not args.no_progress, ray_address=args.ray_address)
+                              progress=not args.no_progress, ray_address=args.ray_address,
+                              journal=journal)
     summary = write_outputs(args.out, rows, timings)
     if args.video:
         from sim_harness.video import write_video

@@ -4,11 +4,17 @@ Every setting runs on the same episode seeds, so settings meet the same traffic.
 Rows come back in (setting, seed) order whatever the backend, and are written with
 exact float formatting, so the same seeds give a byte-identical ``episodes.csv``;
 wall-clock timings go to ``timings.csv``.
+
+Long sweeps keep a journal (one JSON line per finished episode, keyed by a hash of the
+setting and the seed): an interrupted sweep resumed on the same journal runs only the
+episodes it lacks, and episodes run seed by seed across the settings, so a sweep cut
+short holds about as many episodes of every setting.
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import math
@@ -48,9 +54,32 @@ def _task(args: tuple[int, SimConfig, int]) -> tuple[int, int, dict, dict]:
     return index, seed, result.row, result.timings
 
 
+def setting_key(cfg: SimConfig) -> str:
+    """A short hash of everything in a setting (a changed setting gets a new key)."""
+    text = json.dumps(cfg.to_dict(), sort_keys=True, default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def read_journal(path: Path) -> dict[tuple[str, int], tuple[dict, dict]]:
+    """Finished episodes of a journal: (setting key, seed) -> (row, timings).
+
+    A last line cut short by an interruption is skipped.
+    """
+    done: dict[tuple[str, int], tuple[dict, dict]] = {}
+    if not path.is_file():
+        return done
+    for line in path.read_text().splitlines():
+        try:
+            rec = json.loads(line)
+            done[(rec["key"], int(rec["seed"]))] = (rec["row"], rec["timings"])
+        except (ValueError, KeyError, TypeError):
+            continue
+    return done
+
+
 def run_sweep(settings: Sequence[SimConfig], seeds: Sequence[int], backend: str = "process",
-              workers: int = 1, progress: bool = True, ray_address: str | None = None
-              ) -> tuple[list[dict], list[dict]]:
+              workers: int = 1, progress: bool = True, ray_address: str | None = None,
+              journal: Path | None = None) -> tuple[list[dict], list[dict]]:
     """Run every setting on every seed.
 
     Parameters
@@ -59,6 +88,8 @@ def run_sweep(settings: Sequence[SimConfig], seeds: Sequence[int], backend: str 
     backend : ``process`` (a local process pool; ``workers=1`` runs in this process)
         or ``ray`` (one Ray task per episode; local Ray unless ``ray_address``).
     workers : pool size for ``process``; CPUs of a local Ray.
+    journal : a JSON-lines file; episodes already in it are not run again, and each
+        finished episode is appended to it at once (None: no journal).
 
     Returns
     -------
@@ -69,9 +100,27 @@ def run_sweep(settings: Sequence[SimConfig], seeds: Sequence[int], backend: str 
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)}; got {backend!r}")
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers!r}")
-    tasks = [(i, cfg, int(s)) for i, cfg in enumerate(settings) for s in seeds]
-    results = list(_run_ray(tasks, workers, progress, ray_address) if backend == "ray"
-                   else _run_pool(tasks, workers, progress))
+    keys = [setting_key(cfg) for cfg in settings]
+    done = read_journal(journal) if journal is not None else {}
+    results = [(i, int(s), *done[(keys[i], int(s))]) for s in seeds
+               for i in range(len(settings)) if (keys[i], int(s)) in done]
+    tasks = [(i, settings[i], int(s)) for s in seeds for i in range(len(settings))
+             if (keys[i], int(s)) not in done]
+    stream = (_run_ray(tasks, workers, progress, ray_address) if backend == "ray"
+              else _run_pool(tasks, workers, progress))
+    if journal is None:
+        results += list(stream)
+    else:
+        journal.parent.mkdir(parents=True, exist_ok=True)
+        torn = journal.is_file() and not journal.read_bytes().endswith(b"\n")
+        with journal.open("a") as fh:
+            if torn and journal.stat().st_size:
+                fh.write("\n")  # end a line cut short, so the next record stands alone
+            for r in stream:
+                results.append(r)
+                fh.write(json.dumps({"key": keys[r[0]], "seed": r[1], "row": r[2],
+                                     "timings": r[3]}) + "\n")
+                fh.flush()
     results.sort(key=lambda r: (r[0], r[1]))
     rows = [r[2] for r in results]
     timings = [{**{k: r[2][k] for k in KEY_COLUMNS}, **r[3]} for r in results]
@@ -161,4 +210,5 @@ def write_outputs(out: Path, rows: Sequence[dict], timings: Sequence[dict],
     return summary
 
 
-__all__ = ["BACKENDS", "STAGES", "build_settings", "rows_to_csv", "run_sweep", "write_outputs"]
+__all__ = ["BACKENDS", "STAGES", "build_settings", "read_journal", "rows_to_csv", "run_sweep",
+           "setting_key", "write_outputs"]

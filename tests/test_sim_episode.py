@@ -9,7 +9,7 @@ import pytest
 
 from sim_harness.config import EnvConfig, FaultConfig, default_config
 from sim_harness.episode import run_episode
-from sim_harness.sweep import build_settings, rows_to_csv, run_sweep, write_outputs
+from sim_harness.sweep import build_settings, read_journal, rows_to_csv, run_sweep, write_outputs
 
 CONTRACT = ("perception", "hull", "p", "miscalibration", "seed", "collided", "distance_m",
             "mean_speed", "min_ttc_s", "coverage", "hull_area_ratio", "blocked_share")
@@ -121,3 +121,28 @@ def test_progress_is_a_ratio_of_totals():
     est2, _, _ = progress_ratio(rows, {0: 5.0, 1: 35.0})
     assert est2 == pytest.approx(30.0 / 40.0)  # the mean ratio would be (2 + 4/7) / 2
     assert 0.5 <= lo <= est <= hi <= 1.0  # bootstrap over the two seeds' ratios 0.5, 1
+
+
+def test_resumed_sweep_runs_only_missing_episodes_and_matches(tmp_path, monkeypatch):
+    import sim_harness.sweep as sweep
+
+    base = _base(duration=2.0, vehicles=4)
+    settings = build_settings(base, ["median", "joint"], [0.9], [1.0], peers=False)
+    full, _ = run_sweep(settings, [0, 1], progress=False)
+    journal = tmp_path / "journal.jsonl"
+    run_sweep(settings, [0], progress=False, journal=journal)  # "interrupted" after seed 0
+    lines = journal.read_text().splitlines()
+    assert len(lines) == 2
+    journal.write_text("\n".join(lines) + '\n{"key": "cut sh')  # a torn last line
+    ran = []
+    real = sweep._task
+    monkeypatch.setattr(sweep, "_task", lambda t: ran.append((t[0], t[2])) or real(t))
+    resumed, _ = run_sweep(settings, [0, 1], progress=False, journal=journal)
+    assert sorted(ran) == [(0, 1), (1, 1)]  # seed 0 came from the journal
+    assert rows_to_csv(resumed) == rows_to_csv(full)
+    assert len(read_journal(journal)) == 4  # the torn line did not swallow a record
+    # a changed setting does not reuse another setting's episodes
+    other = [replace(settings[0], planner=replace(settings[0].planner, p=0.5))]
+    ran.clear()
+    run_sweep(other, [0], progress=False, journal=journal)
+    assert ran == [(0, 0)]
