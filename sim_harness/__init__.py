@@ -4,7 +4,8 @@ Modules, in the order data flows through an episode:
 
 - ``config``: typed, frozen settings with ``default_config()``.
 - ``env_adapter``: the one module touching highway-env (frame reflection to DESIGN.md's).
-- ``perception``: the ``Perception`` protocol; oracle, noise and (not yet wired) detector.
+- ``perception``: the ``Perception`` protocol; oracle and noise modes
+  (``detector_perception``: a simulated 360-degree lidar scan through the detector).
 - ``faults``: injected faults and the guard that turns them into safe braking.
 - ``tracker``: constant-velocity Kalman filter, pure functions plus ``Tracker``.
 - ``forecast``: tracks predicted over the horizon with ``uncertain_objects.predict``.

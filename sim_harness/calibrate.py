@@ -1,5 +1,8 @@
 """The ``calibrated`` hull: a calibrator fitted on held-out perception frames.
 
+For detector perception the detector's own calibrator serves (see
+:func:`fit_calibration`).
+
 For noise perception the harness can do what a deployment would: drive held-out
 traffic (seeds disjoint from every episode's), match each detection to its true object,
 and fit :class:`uncertain_objects.calibration.Calibrator` (a variance scale per
@@ -28,16 +31,26 @@ class Calibration:
     level: float
 
     def apply(self, mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
-        """Scaled covariances (D, 6, 6) of detections (D, 6)."""
+        """Scaled covariances (D, 6, 6) of detections (D, 6); unchanged without a
+        calibrator (detector perception scales each box by its class itself)."""
         from uncertain_objects import UncertainBoxes
 
-        if len(mean) == 0:
+        if len(mean) == 0 or self.calibrator is None:
             return cov
         return np.asarray(self.calibrator.apply(UncertainBoxes(mean, cov=cov)).cov)
 
 
 def fit_calibration(cfg: SimConfig, frames: int = 80) -> Calibration:
-    """Fit on ``frames`` held-out perception frames of IDM-driven traffic (cached)."""
+    """Fit on ``frames`` held-out perception frames of IDM-driven traffic (cached).
+
+    For detector perception nothing is fitted here: the detector ships its calibrator
+    (fitted on held-out synthetic scans), the perception applies its variance scales,
+    and the level is the calibrator's for cars.
+    """
+    if cfg.perception == "detector":
+        from sim_harness.detector_perception import calibrated_level
+
+        return Calibration(None, calibrated_level(cfg.detector, float(cfg.planner.p)))
     if cfg.perception != "noise":
         raise ValueError(f"hull 'calibrated' is fitted for perception 'noise' only here, "
                          f"got perception {cfg.perception!r}")

@@ -233,6 +233,42 @@ class FaultConfig:
 
 
 @dataclass(frozen=True)
+class DetectorSettings:
+    """Detector perception (:mod:`sim_harness.detector_perception`).
+
+    Parameters
+    ----------
+    model : registry key or checkpoint path of the detector (None: the bundled
+        default, L1 & Dropout, with its calibration).
+    passes : MC passes T per frame (ignored by configurations without dropout).
+    mode : MC scheme (None: the configuration's own).
+    min_score : detections scoring below are dropped before tracking.
+    lidar : ``default`` (the sensor the detector was trained on) or ``fast`` (32 beams,
+        coarser azimuth; quicker, but not what the detector saw in training).
+    half_extent : half side of the square 360-degree grid map [m].
+    threads : torch CPU threads.
+    """
+
+    model: str | None = None
+    passes: int = 15
+    mode: str | None = None
+    min_score: float = 0.5
+    lidar: str = "default"
+    half_extent: float = 51.2
+    threads: int = 1
+
+    def __post_init__(self) -> None:
+        if isinstance(self.passes, bool) or not isinstance(self.passes, int) or self.passes < 1:
+            raise ValueError(f"passes must be an integer >= 1, got {self.passes!r}")
+        if not (0.0 <= self.min_score < 1.0):
+            raise ValueError(f"min_score must lie in [0, 1), got {self.min_score!r}")
+        _choice("lidar", self.lidar, ("default", "fast"))
+        _positive("half_extent", self.half_extent)
+        if self.threads < 1:
+            raise ValueError(f"threads must be >= 1, got {self.threads!r}")
+
+
+@dataclass(frozen=True)
 class SimConfig:
     """One episode setting: scene, perception, tracker, planner, faults.
 
@@ -249,6 +285,7 @@ class SimConfig:
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     faults: FaultConfig = field(default_factory=FaultConfig)
+    detector: DetectorSettings = field(default_factory=DetectorSettings)
     perception: str = "noise"
     policy: str = "planner"
     label: str = ""

@@ -166,7 +166,14 @@ def run_episode(cfg: SimConfig, seed: int, record: bool = False,
         if on_step is not None:
             on_step(metrics.step)
     adapter.close()
+    for stage, seconds in getattr(_inner(perception), "timings", {}).items():
+        timings[stage] = seconds  # parts of "perceive" (detector perception)
     return EpisodeResult(_row(cfg, seed, metrics, counts), timings, frames)
+
+
+def _inner(perception):
+    """The perception mode behind a fault injector."""
+    return getattr(perception, "inner", perception)
 
 
 def _row(cfg: SimConfig, seed: int, metrics: EpisodeMetrics, counts: FaultCounts) -> dict:

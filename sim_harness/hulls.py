@@ -23,10 +23,10 @@ class HullUnavailable(RuntimeError):
 
 def check_hull_method(method: str, perception: str = "noise") -> None:
     """Refuse, before an episode starts, a hull method that cannot run here."""
-    if method == "calibrated" and perception != "noise":
+    if method == "calibrated" and perception == "oracle":
         raise HullUnavailable(
-            f"hull 'calibrated' is fitted for noise perception only so far, not for "
-            f"{perception!r}; use median, paper, joint or sampled")
+            "hull 'calibrated' needs uncertain perception (noise or detector), not "
+            "'oracle'; use median, paper, joint or sampled")
 
 
 def mean_box_corners(mean: np.ndarray) -> np.ndarray:

@@ -4,9 +4,9 @@ Every mode implements :class:`Perception`: ``detect(scene, rng) -> Detections``,
 detections in the road frame (DESIGN.md orientation) in the paper's parametrisation
 with a reported covariance. ``oracle`` reports the true boxes with zero variance;
 ``noise`` draws distance-dependent Gaussian noise, misses and false positives, and
-reports a std that is the real one divided by ``miscalibration``; ``detector`` (a
-simulated lidar scan through the bundled detector) is the seam for the detector
-package and is not wired in yet.
+reports a std that is the real one divided by ``miscalibration``; ``detector`` runs a
+simulated 360-degree lidar scan through the bundled detector
+(:mod:`sim_harness.detector_perception`, which needs the detector extra).
 """
 
 from __future__ import annotations
@@ -162,22 +162,12 @@ class NoisePerception:
         return Detections(mean, cov, truth)
 
 
-class DetectorPerception:
-    """Simulated lidar scan -> grid map -> bundled detector: not wired in yet."""
-
-    def __init__(self, *args, **kwargs) -> None:
-        raise PerceptionUnavailable(
-            "perception 'detector' is not available yet: it needs the bundled detector "
-            "and the synthetic lidar scan of the detector package; use 'oracle' or 'noise'")
-
-    def detect(self, scene: Scene, rng: np.random.Generator) -> Detections:  # pragma: no cover
-        raise PerceptionUnavailable("perception 'detector' is not available yet")
-
-
 def make_perception(cfg: SimConfig) -> Perception:
     """The perception mode a setting names."""
     if cfg.perception == "oracle":
         return OraclePerception(cfg.noise.range_m)
     if cfg.perception == "noise":
         return NoisePerception(cfg.noise)
+    from sim_harness.detector_perception import DetectorPerception
+
     return DetectorPerception(cfg)

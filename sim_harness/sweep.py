@@ -55,8 +55,12 @@ def _task(args: tuple[int, SimConfig, int]) -> tuple[int, int, dict, dict]:
 
 
 def setting_key(cfg: SimConfig) -> str:
-    """A short hash of everything in a setting (a changed setting gets a new key)."""
-    text = json.dumps(cfg.to_dict(), sort_keys=True, default=repr)
+    """A short hash of everything that shapes a setting's episodes (a changed setting
+    gets a new key; the detector settings count only for detector perception)."""
+    d = cfg.to_dict()
+    if cfg.perception != "detector":
+        d.pop("detector", None)
+    text = json.dumps(d, sort_keys=True, default=repr)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

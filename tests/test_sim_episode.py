@@ -92,9 +92,8 @@ def test_sim_command(tmp_path):
                  "--vehicles", "4", "--out", str(out), "--no-progress", "--no-peers"])
     assert code == 0 and (out / "episodes.csv").exists()
     assert main(["sim", "--hull", "median,joint", "--out", str(out)]) == 2  # one setting
-    assert main(["sim", "--perception", "detector", "--out", str(out)]) == 2
     assert main(["sim", "--hull", "calibrated", "--perception", "oracle",
-                 "--out", str(out)]) == 2  # calibrated is fitted for noise perception only
+                 "--out", str(out)]) == 2  # calibrated needs uncertain perception
 
 
 def test_nan_handling_in_summary():

@@ -9,8 +9,6 @@ from sim_harness.faults import FaultCounts, FaultInjector, guarded_detect
 from sim_harness.perception import (
     NoisePerception,
     OraclePerception,
-    PerceptionUnavailable,
-    make_perception,
 )
 
 
@@ -77,11 +75,6 @@ def test_misses_and_false_positives_rates():
     p_hat = hits / (5 * n_frames)
     assert abs(p_hat - 0.8) < 3 * np.sqrt(0.8 * 0.2 / (5 * n_frames))
     assert abs(fps / n_frames - 0.5) < 3 * np.sqrt(0.5 / n_frames)
-
-
-def test_detector_mode_says_it_is_not_available():
-    with pytest.raises(PerceptionUnavailable, match="not available yet"):
-        make_perception(SimConfig(perception="detector"))
 
 
 def test_bad_config_names_the_field():

@@ -1,0 +1,162 @@
+"""Detector perception: a simulated 360-degree lidar scan through the bundled detector.
+
+Per frame: the highway-env vehicles become a :class:`detector.synth.Scene` in the ego's
+sensor frame (each vehicle keeps one body shape and paint for the whole episode; flat
+road 1.73 m below the sensor, with its lane lines), the data pipeline's
+:class:`~detector.synth.LidarSimulator` casts the training sensor's rays, the grid map
+is built on the 360-degree spec (:meth:`detector.gridmap.GridSpec.surround` with the
+detector's own layer settings), and the detector's uncertain boxes are turned into the
+road frame. Each detection is matched to a true vehicle by the project's matching rule
+(:func:`uncertain_objects.match_detections`) for the metrics only.
+
+With the ``calibrated`` hull the detector's calibrator scales each box's covariance by
+its class's variance scales before the tracker sees it, and the planner uses joint
+hulls at the calibrated level (:func:`calibrated_level`).
+
+Needs the ``detector`` extra (torch); nothing here is imported by the other modes.
+"""
+
+from __future__ import annotations
+
+import time
+from functools import lru_cache
+
+import numpy as np
+
+from sim_harness.config import DetectorSettings, SimConfig
+from sim_harness.env_adapter import Scene
+from sim_harness.perception import Detections, PerceptionUnavailable
+
+SENSOR_HEIGHT = 1.73  # sensor above the road [m], as in the training data
+VEHICLE_HEIGHT = 1.5  # highway-env has no heights [m]
+DETECTOR_STAGES = ("scan", "gridmap", "detector")
+
+
+@lru_cache(maxsize=4)
+def _load(model: str | None, threads: int):
+    try:
+        import torch
+
+        from detector import load_detector
+    except ImportError as exc:  # pragma: no cover - depends on the installation
+        raise PerceptionUnavailable(
+            f"perception 'detector' needs the detector extra (pip install "
+            f"'uncertain-objects[detector]'): {exc}") from None
+    torch.set_num_threads(int(threads))
+    return load_detector(model, device="cpu")
+
+
+def calibrated_level(settings: DetectorSettings, p: float) -> float:
+    """The joint-hull level the detector's calibrator gives cars for nominal p."""
+    det = _load(settings.model, settings.threads)
+    if det.calibrator is None:
+        raise PerceptionUnavailable(
+            f"hull 'calibrated' needs a calibration file next to the weights of "
+            f"{settings.model or 'the bundled default'!r} (uncertain-objects calibrate)")
+    return float(det.calibrator.level(p, "Car"))
+
+
+class DetectorPerception:
+    """Simulated 360-degree lidar scan -> grid map -> detector -> road-frame detections.
+
+    Parameters
+    ----------
+    cfg : the setting; ``cfg.detector`` holds the detector settings and
+        ``cfg.planner.hull == 'calibrated'`` switches on the variance scales.
+
+    Attributes
+    ----------
+    timings : wall time spent per stage (``scan``, ``gridmap``, ``detector``) [s].
+    """
+
+    def __init__(self, cfg: SimConfig) -> None:
+        from detector.gridmap import GridSpec
+        from detector.synth import LidarConfig, LidarSimulator
+
+        s = cfg.detector
+        self.settings = s
+        self.detector = _load(s.model, s.threads)
+        self.calibrate = cfg.planner.hull == "calibrated"
+        if self.calibrate and self.detector.calibrator is None:
+            calibrated_level(s, cfg.planner.p)  # raises with the reason
+        r = float(s.half_extent)
+        self.spec = GridSpec.from_dict({**self.detector.spec.to_dict(),
+                                        "x_range": (-r, r), "y_range": (-r, r)})
+        lidar = LidarConfig.fast() if s.lidar == "fast" else LidarConfig()
+        self.lidar = LidarSimulator(lidar)
+        self.timings = dict.fromkeys(DETECTOR_STAGES, 0.0)
+        self._looks: dict[int, tuple[np.ndarray, float]] = {}
+        self._look_seed: int | None = None
+
+    def _scene(self, scene: Scene, rng: np.random.Generator):
+        """The synthetic-lidar scene of the vehicles, in the ego's sensor frame."""
+        from detector.synth import Ground
+        from detector.synth import Scene as LidarScene
+        from detector.synth.scenes import N_SHAPE_PARAMS, _reflectance
+
+        if self._look_seed is None:
+            self._look_seed = int(rng.integers(2**62))
+        ex, ey, eyaw = (float(v) for v in scene.ego[:3])
+        c, s = np.cos(eyaw), np.sin(eyaw)
+        dx, dy = scene.xy[:, 0] - ex, scene.xy[:, 1] - ey
+        x, y = c * dx + s * dy, -s * dx + c * dy
+        yaw = np.mod(scene.yaw - eyaw + np.pi, 2 * np.pi) - np.pi
+        n = len(scene)
+        boxes = np.c_[x, y, np.full(n, -SENSOR_HEIGHT + VEHICLE_HEIGHT / 2), scene.length,
+                      scene.width, np.full(n, VEHICLE_HEIGHT), yaw]
+        shape = np.empty((n, N_SHAPE_PARAMS))
+        refl = np.empty(n)
+        for k, vid in enumerate(scene.ids.tolist()):
+            if vid not in self._looks:
+                g = np.random.default_rng([self._look_seed, int(vid)])
+                self._looks[vid] = (g.random(N_SHAPE_PARAMS), float(_reflectance(g, ["Car"])[0]))
+            shape[k], refl[k] = self._looks[vid]
+        half = 0.5 * scene.lane_width
+        edges = np.r_[scene.lanes_y - half, scene.lanes_y[-1:] + half] - ey
+        ground = Ground(z0=-SENSOR_HEIGHT, road_yaw=-eyaw,
+                        road_offset=float(np.mean(scene.lanes_y) - ey),
+                        road_half_width=float(half * scene.lanes_y.size + 0.5),
+                        marking_offsets=tuple(float(e) for e in np.unique(np.round(edges, 6))),
+                        marking_dashed=tuple(False for _ in np.unique(np.round(edges, 6))))
+        return LidarScene(boxes=boxes, classes=np.array(["Car"] * n, dtype=object),
+                          shape_params=shape, reflectance=refl, ground=ground)
+
+    def detect(self, scene: Scene, rng: np.random.Generator) -> Detections:
+        import torch
+
+        from detector.gridmap import build_gridmap
+        from detector.inference import run_inference
+        from detector.model.configs import MCMode
+        from detector.model.detector import GridGeometry
+        from uncertain_objects import match_detections
+
+        s, det, clock = self.settings, self.detector, time.perf_counter
+        t = clock()
+        points, _ = self.lidar.scan(self._scene(scene, rng), rng)
+        self.timings["scan"] += clock() - t
+        t = clock()
+        grid = torch.from_numpy(np.ascontiguousarray(build_gridmap(points, self.spec)))[None]
+        self.timings["gridmap"] += clock() - t
+        t = clock()
+        geo = GridGeometry(float(self.spec.x_range[0]), float(self.spec.y_range[0]),
+                           float(self.spec.cell_size))
+        mode = det.config.default_mode if s.mode is None else MCMode.parse(s.mode)
+        with torch.no_grad():
+            found = run_inference(det.model, grid, geo, int(s.passes), mode, det.settings)
+        found = found.select(np.flatnonzero(found.scores >= s.min_score))
+        boxes = found.to_uncertain_boxes()
+        if self.calibrate and len(boxes):
+            boxes = det.calibrator.apply(boxes)
+        self.timings["detector"] += clock() - t
+        if not len(boxes):
+            return Detections.empty()
+        road = boxes.transform((float(scene.ego[0]), float(scene.ego[1]), float(scene.ego[2])))
+        truth = np.full(len(road), -1, dtype=np.int64)
+        if len(scene):
+            m = match_detections(road.mean[:, :2], list(road.labels), road.scores, scene.xy,
+                                 ["Car"] * len(scene))
+            truth[m.pairs[:, 0]] = scene.ids[m.pairs[:, 1]]
+        return Detections(np.asarray(road.mean), np.asarray(road.cov), truth)
+
+
+__all__ = ["DETECTOR_STAGES", "DetectorPerception", "calibrated_level"]

@@ -1,0 +1,71 @@
+"""Detector perception: simulated 360-degree scans of highway scenes through the detector."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torch")
+
+from sim_harness.config import DetectorSettings, EnvConfig, SimConfig, default_config  # noqa: E402
+from sim_harness.env_adapter import Scene  # noqa: E402
+from sim_harness.episode import run_episode  # noqa: E402
+from sim_harness.perception import make_perception  # noqa: E402
+
+
+def _scene(ego_yaw: float) -> Scene:
+    # cars ahead and behind in the ego lane and beside it; road frame, y to the left
+    xy = np.array([[215.0, 0.0], [228.0, -4.0], [184.0, 0.0], [195.0, 4.0]])
+    return Scene(time=0.0, ids=np.array([7, 3, 11, 5]), xy=xy, yaw=np.zeros(4),
+                 length=np.full(4, 5.0), width=np.full(4, 2.0),
+                 velocity=np.column_stack([np.full(4, 20.0), np.zeros(4)]),
+                 ego=np.array([200.0, 0.0, ego_yaw, 20.0]), ego_length=5.0, ego_width=2.0,
+                 lanes_y=np.array([4.0, 0.0, -4.0]), lane_width=4.0, crashed=False)
+
+
+@pytest.mark.parametrize("ego_yaw", [0.0, 0.08])
+def test_finds_cars_ahead_and_behind_in_the_road_frame(ego_yaw):
+    cfg = SimConfig(perception="detector", detector=DetectorSettings(passes=3))
+    perception = make_perception(cfg)
+    sc = _scene(ego_yaw)
+    d = perception.detect(sc, np.random.default_rng(0))
+    found = set(d.truth[d.truth >= 0].tolist())
+    assert {7, 11, 5} <= found  # within 16 m, in front, behind and beside
+    for vid, xy in zip(sc.ids, sc.xy):
+        k = np.flatnonzero(d.truth == vid)
+        if k.size:  # matched ones lie where the car is, in the road frame
+            assert np.hypot(*(d.mean[k[0], :2] - xy)) < 1.0
+            yaw = 0.5 * np.arctan2(d.mean[k[0], 4], d.mean[k[0], 5])
+            assert abs(np.sin(yaw)) < 0.15  # road-aligned, whatever the ego's yaw
+    assert d.cov.shape == (len(d), 6, 6)
+    assert np.all(np.linalg.eigvalsh(d.cov) > -1e-9)
+    assert set(perception.timings) == {"scan", "gridmap", "detector"}
+
+
+def test_vehicle_looks_stay_fixed_over_an_episode():
+    perception = make_perception(SimConfig(perception="detector",
+                                           detector=DetectorSettings(passes=1)))
+    rng = np.random.default_rng(1)
+    a = perception._scene(_scene(0.0), rng)
+    b = perception._scene(_scene(0.0), rng)
+    np.testing.assert_array_equal(a.shape_params, b.shape_params)
+    np.testing.assert_array_equal(a.reflectance, b.reflectance)
+
+
+def test_detector_episode_with_the_calibrated_hull():
+    base = default_config()
+    cfg = replace(base, perception="detector", env=EnvConfig(vehicles=4, duration=1.2),
+                  detector=DetectorSettings(passes=2),
+                  planner=replace(base.planner, hull="calibrated", p=0.9))
+    r = run_episode(cfg, 0)
+    assert r.row["perception"] == "detector" and r.row["hull"] == "calibrated"
+    assert r.row["steps"] == 7 and r.row["faults_exception"] == 0
+    for stage in ("scan", "gridmap", "detector"):
+        assert 0 < r.timings[stage] <= r.timings["perceive"]
+
+
+def test_bad_detector_settings_name_the_field():
+    with pytest.raises(ValueError, match="passes"):
+        DetectorSettings(passes=0)
+    with pytest.raises(ValueError, match="lidar"):
+        DetectorSettings(lidar="sparse")
