@@ -51,6 +51,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lanes", type=int, default=3)
     p.add_argument("--density", type=float, default=1.0)
     p.add_argument("--policy-frequency", type=int, default=5, help="[Hz]")
+    p.add_argument("--vehicle-size", default=None, choices=("highway-env", "kitti"),
+                   help="other vehicles' sizes: highway-env's 5 x 2 m, or KITTI car sizes "
+                   "(default: kitti with detector perception, else highway-env)")
+    p.add_argument("--detector-model", default=None,
+                   help="detector perception: registry key or checkpoint (default: the "
+                   "bundled default with its calibration)")
+    p.add_argument("--passes", type=int, default=15, help="detector perception: MC passes T")
+    p.add_argument("--min-score", type=float, default=0.5,
+                   help="detector perception: detections below this score are dropped")
+    p.add_argument("--lidar", default="default", choices=("default", "fast"),
+                   help="detector perception: the training sensor or a quicker 32-beam one")
     p.add_argument("--risk-top-k", type=int, default=3,
                    help="safe candidates scored with risk_bound (0: none, 1: report only, "
                    "default 3)")
@@ -63,17 +74,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def _base_config(args: argparse.Namespace):
     from dataclasses import replace
 
-    from sim_harness.config import EnvConfig, FaultConfig, default_config
+    from sim_harness.config import DetectorSettings, EnvConfig, FaultConfig, default_config
 
     base = default_config()
     sim_f = max(args.policy_frequency, 5)
     sim_f += (-sim_f) % args.policy_frequency
-    env = EnvConfig(env_id=args.env_id, lanes=args.lanes, vehicles=args.vehicles,
-                    density=args.density, duration=args.duration,
-                    policy_frequency=args.policy_frequency, simulation_frequency=sim_f)
+    size = args.vehicle_size or ("kitti" if args.perception == "detector" else "highway-env")
+    try:
+        env = EnvConfig(env_id=args.env_id, lanes=args.lanes, vehicles=args.vehicles,
+                        density=args.density, duration=args.duration,
+                        policy_frequency=args.policy_frequency, simulation_frequency=sim_f,
+                        vehicle_size=size)
+        detector = DetectorSettings(model=args.detector_model, passes=args.passes,
+                                    min_score=args.min_score, lidar=args.lidar)
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
     faults = FaultConfig.standard() if args.faults else FaultConfig()
     planner = replace(base.planner, risk_top_k=args.risk_top_k)
-    return replace(base, env=env, faults=faults, perception=args.perception, planner=planner)
+    return replace(base, env=env, faults=faults, perception=args.perception, planner=planner,
+                   detector=detector)
 
 
 def run(args: argparse.Namespace) -> int:

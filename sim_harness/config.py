@@ -11,6 +11,10 @@ from dataclasses import asdict, dataclass, field, replace
 
 ENV_IDS = ("highway-fast-v0", "highway-v0")
 PERCEPTION_MODES = ("oracle", "noise", "detector")
+VEHICLE_SIZES = ("highway-env", "kitti")
+#: KITTI car sizes (length, width) [m]: mean, std, lower and upper clip, as in the
+#: synthetic data the detector trained on (detector.synth.layout).
+KITTI_CAR_SIZE = ((3.88, 1.63), (0.43, 0.10), (2.8, 1.35), (5.2, 2.0))
 HULL_METHODS = ("median", "paper", "joint", "sampled", "calibrated")
 
 
@@ -39,6 +43,10 @@ class EnvConfig:
     policy_frequency : ego decisions per second [Hz].
     simulation_frequency : integration steps per second [Hz]; a multiple of
         ``policy_frequency``.
+    vehicle_size : ``highway-env`` (every vehicle 5.0 x 2.0 m, highway-env's own) or
+        ``kitti`` (each other vehicle drawn from KITTI's car sizes, the sizes the
+        detector was trained on: length 3.88 +- 0.43 m in [2.8, 5.2], width
+        1.63 +- 0.10 m in [1.35, 2.0]; the ego keeps highway-env's size).
     """
 
     env_id: str = "highway-fast-v0"
@@ -48,9 +56,11 @@ class EnvConfig:
     duration: float = 30.0
     policy_frequency: int = 5
     simulation_frequency: int = 5
+    vehicle_size: str = "highway-env"
 
     def __post_init__(self) -> None:
         _choice("env_id", self.env_id, ENV_IDS)
+        _choice("vehicle_size", self.vehicle_size, VEHICLE_SIZES)
         if self.lanes < 1:
             raise ValueError(f"lanes must be >= 1, got {self.lanes!r}")
         if self.vehicles < 0:

@@ -161,7 +161,21 @@ class HighwayAdapter:
                              target_lane_index=old.lane_index, target_speed=30.0)
             self.road.vehicles[self.road.vehicles.index(old)] = new
             unwrapped.controlled_vehicles = [new]
+        if self.cfg.vehicle_size == "kitti":
+            self._kitti_sizes(np.random.default_rng([int(seed), 5]))
         return self.scene()
+
+    def _kitti_sizes(self, rng: np.random.Generator) -> None:
+        """Give every other vehicle a KITTI car's length and width (clipped normals)."""
+        from sim_harness.config import KITTI_CAR_SIZE
+
+        mean, std, lo, hi = (np.asarray(a) for a in KITTI_CAR_SIZE)
+        for v in self.road.vehicles:
+            if v is self.vehicle:
+                continue
+            length, width = np.clip(mean + std * rng.standard_normal(2), lo, hi)
+            v.LENGTH, v.WIDTH = float(length), float(width)
+            v.diagonal = float(np.hypot(length, width))
 
     def step(self, action: np.ndarray | None) -> Scene:
         """Advance one policy step.

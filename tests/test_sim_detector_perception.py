@@ -54,7 +54,8 @@ def test_vehicle_looks_stay_fixed_over_an_episode():
 
 def test_detector_episode_with_the_calibrated_hull():
     base = default_config()
-    cfg = replace(base, perception="detector", env=EnvConfig(vehicles=4, duration=1.2),
+    cfg = replace(base, perception="detector",
+                  env=EnvConfig(vehicles=4, duration=1.2, vehicle_size="kitti"),
                   detector=DetectorSettings(passes=2),
                   planner=replace(base.planner, hull="calibrated", p=0.9))
     r = run_episode(cfg, 0)
@@ -69,3 +70,22 @@ def test_bad_detector_settings_name_the_field():
         DetectorSettings(passes=0)
     with pytest.raises(ValueError, match="lidar"):
         DetectorSettings(lidar="sparse")
+
+
+def test_kitti_vehicle_sizes_are_drawn_per_vehicle_and_seeded():
+    from sim_harness.env_adapter import HighwayAdapter
+
+    def sizes(seed):
+        ad = HighwayAdapter(EnvConfig(vehicles=30, duration=1.0, vehicle_size="kitti"),
+                            ego="idm")
+        sc = ad.reset(seed)
+        ad.close()
+        return sc.length, sc.width, sc.ego_length
+
+    length, width, ego_length = sizes(4)
+    assert ego_length == 5.0  # the ego keeps highway-env's size
+    assert np.all((length >= 2.8) & (length <= 5.2)) and np.all((width >= 1.35) & (width <= 2.0))
+    # the sample mean of n clipped normals lies within 4 standard errors of 3.88 m
+    assert abs(length.mean() - 3.88) < 4 * 0.43 / np.sqrt(length.size)
+    assert len(np.unique(length)) == length.size
+    np.testing.assert_array_equal(sizes(4)[0], length)
