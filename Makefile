@@ -28,8 +28,8 @@ test: $(STAMP)
 # with its report and Pareto plot.
 demo: $(STAMP)
 	$(BIN)/uncertain-objects hull-demo --out $(DEMO_OUT)
-	$(BIN)/uncertain-objects sim --perception noise --hull joint --p 0.95 --episodes 1 \
-		--duration 15 --video --no-peers --seed 0 --out $(DEMO_OUT)/episode --no-progress
+	$(BIN)/uncertain-objects sim --perception detector --hull calibrated --p 0.95 \
+		--episodes 2 --duration 15 --video --no-peers --seed 0 --out $(DEMO_OUT)/episode
 	$(BIN)/uncertain-objects sim sweep --perception noise --hull median,joint --p 0.95 \
 		--miscalibration 1,2 --episodes 5 --duration 20 --seed 0 --out $(DEMO_OUT)/sweep
 	@echo "demo written to $(DEMO_OUT)/: hulls.png, episode/, sweep/report.md"

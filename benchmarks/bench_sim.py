@@ -2,9 +2,11 @@
 
 Runs a few full-length episodes (highway-fast-v0, 30 s, 15 vehicles) per setting in one
 process on one core and prints a table. The issue's goal: noise mode >= 10x faster than
-simulated time. Detector mode is not wired into the harness yet, so it is not timed.
+simulated time. Detector mode (KITTI-sized traffic, the bundled default detector, T=15,
+calibrated joint hulls) reports its real-time factor and a second table splitting its
+perception into the lidar scan, the grid map and the detector.
 
-    python benchmarks/bench_sim.py [--episodes N] [--duration S]
+    python benchmarks/bench_sim.py [--episodes N] [--duration S] [--detector-episodes N]
 """
 
 from __future__ import annotations
@@ -19,11 +21,15 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 from sim_harness.config import default_config, idm_peer, oracle_peer  # noqa: E402
 from sim_harness.episode import STAGES, run_episode  # noqa: E402
 
+DETECTOR_PARTS = ("scan", "gridmap", "detector")
+
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=3)
     ap.add_argument("--duration", type=float, default=30.0)
+    ap.add_argument("--detector-episodes", type=int, default=1,
+                    help="episodes of detector mode (0: skip it)")
     args = ap.parse_args()
     base = default_config()
     base = replace(base, env=replace(base.env, duration=args.duration))
@@ -36,16 +42,23 @@ def main() -> None:
         ("  no risk_bound", replace(base, planner=replace(base.planner, risk_top_k=0))),
         ("noise/paper p=0.95", replace(base, planner=replace(base.planner, hull="paper"))),
     ]
+    detector = replace(base, perception="detector",
+                       env=replace(base.env, vehicle_size="kitti"),
+                       planner=replace(base.planner, hull="calibrated"))
+    if args.detector_episodes:
+        settings.append(("detector/calibrated", detector))
     run_episode(replace(base, env=replace(base.env, duration=1.0)), 0)  # compile the QP
     print(f"{args.episodes} episodes of {args.duration:g} s per setting, one process\n")
     head = f"{'setting':<20} {'sim s':>7} {'wall s':>7} {'x real time':>11}  " + \
         " ".join(f"{s:>10}" for s in STAGES)
     print(head)
     print("-" * len(head))
+    parts = {}
     for name, cfg in settings:
         sim = wall = 0.0
-        stages = dict.fromkeys(STAGES, 0.0)
-        for seed in range(args.episodes):
+        stages = dict.fromkeys(STAGES + DETECTOR_PARTS, 0.0)
+        n = args.detector_episodes if cfg.perception == "detector" else args.episodes
+        for seed in range(n):
             t = time.perf_counter()
             res = run_episode(cfg, seed)
             wall += time.perf_counter() - t
@@ -54,7 +67,14 @@ def main() -> None:
                 stages[k] += v
         share = " ".join(f"{100 * stages[k] / wall:>9.0f}%" for k in STAGES)
         print(f"{name:<20} {sim:>7.1f} {wall:>7.2f} {sim / wall:>11.1f}  {share}")
+        if cfg.perception == "detector":
+            parts = {k: (stages[k], stages[k] / wall, sim) for k in DETECTOR_PARTS}
     print("\nstage columns: share of wall time; 'x real time' = simulated / wall seconds")
+    if parts:
+        frames = next(iter(parts.values()))[2] / base.env.dt
+        print("\ndetector perception per frame (one frame per policy step):")
+        for k, (sec, share, _) in parts.items():
+            print(f"  {k:<9} {1000 * sec / frames:>7.1f} ms  {100 * share:>4.0f}% of wall time")
 
 
 if __name__ == "__main__":

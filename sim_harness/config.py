@@ -137,6 +137,10 @@ class TrackerConfig:
     max_misses : a track dies after this many frames without a detection.
     confirm_hits : detections before a track is handed to the planner (a new track's
         velocity is still the prior's, and its predicted hull would span lanes).
+    position_floor : keep each track's position covariance at least its last
+        detection's (:func:`sim_harness.tracker.position_floor`): for detectors whose
+        errors repeat from frame to frame (a lidar detector sees a car's same near side
+        in consecutive scans), which the filter's averaging would otherwise hide.
     """
 
     process_noise: float = 0.5
@@ -144,6 +148,7 @@ class TrackerConfig:
     birth_speed_std: float = 6.0
     max_misses: int = 3
     confirm_hits: int = 3
+    position_floor: bool = False
 
     def __post_init__(self) -> None:
         _positive("process_noise", self.process_noise)

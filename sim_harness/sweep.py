@@ -57,7 +57,7 @@ def _task(args: tuple[int, SimConfig, int]) -> tuple[int, int, dict, dict]:
 #: Settings added after journals were first written: left out of the key at these
 #: values (their defaults, which reproduce the episodes of before), so old journals
 #: keep their keys.
-_KEY_DEFAULTS = {("env", "vehicle_size"): "highway-env"}
+_KEY_DEFAULTS = {("env", "vehicle_size"): "highway-env", ("tracker", "position_floor"): False}
 
 
 def setting_key(cfg: SimConfig) -> str:

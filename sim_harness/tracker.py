@@ -64,6 +64,22 @@ def kf_update(x: np.ndarray, P: np.ndarray, z: np.ndarray,
     return x_new, 0.5 * (P_new + P_new.transpose(0, 2, 1))
 
 
+def position_floor(P: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Raise the position block of covariances P (N, 4, 4) to at least R (N, 2, 2).
+
+    Adds the positive part of ``R - P[:2, :2]`` (its eigen-decomposition with negative
+    eigenvalues set to 0), so the result is positive semi-definite and dominates both
+    the filter's position covariance and R in the Loewner order. For detectors whose
+    errors repeat from frame to frame, where averaging detections does not shrink the
+    error the way the filter assumes.
+    """
+    w, V = np.linalg.eigh(R - P[:, :2, :2])
+    pos = np.einsum("nij,nj,nkj->nik", V, np.maximum(w, 0.0), V)
+    out = P.copy()
+    out[:, :2, :2] += pos
+    return out
+
+
 def mahalanobis2(x: np.ndarray, P: np.ndarray, z: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Squared Mahalanobis distances (T, D) of detections z (D, 2) to tracks x (T, 4).
 
@@ -172,6 +188,8 @@ def tracker_step(tracks: Tracks, det_mean: np.ndarray, det_cov: np.ndarray,
     rows, cols = associate(mahalanobis2(tr.x, tr.P, z, R), cfg.gate_chi2)
     if rows.size:
         xu, Pu = kf_update(tr.x[rows], tr.P[rows], z[cols], R[cols])
+        if cfg.position_floor:
+            Pu = position_floor(Pu, R[cols])
         tr.x[rows], tr.P[rows] = xu, Pu
         tr.shape_mean[rows] = det_mean[cols, 2:]
         tr.shape_cov[rows] = det_cov[cols, 2:, 2:]

@@ -156,3 +156,37 @@ def test_library_predict_agrees_with_tracker_algebra():
     np.testing.assert_allclose(m1, m2, atol=1e-9)
     np.testing.assert_allclose(c1, c2, atol=1e-9)
     assert c1[-1, 0, 0, 0] > c1[0, 0, 0, 0] + 1.0  # uncertainty grows over the horizon
+
+
+def test_position_floor_dominates_filter_and_detection():
+    from sim_harness.tracker import position_floor
+
+    rng = np.random.default_rng(3)
+    A = rng.standard_normal((50, 4, 4))
+    P = A @ A.transpose(0, 2, 1) * 0.1
+    B = rng.standard_normal((50, 2, 2))
+    R = B @ B.transpose(0, 2, 1) * 0.2
+    F = position_floor(P, R)
+    for name, lower in (("P", P[:, :2, :2]), ("R", R)):
+        gap = np.linalg.eigvalsh(F[:, :2, :2] - lower).min()
+        assert gap > -1e-12, name
+    assert np.linalg.eigvalsh(F).min() > -1e-12
+    np.testing.assert_array_equal(F[:, 2:, 2:], P[:, 2:, 2:])
+    big = P.copy()
+    big[:, :2, :2] += 10 * np.eye(2)  # already above R: unchanged
+    np.testing.assert_allclose(position_floor(big, R), big)
+
+
+def test_position_floor_keeps_a_static_track_as_uncertain_as_its_detections():
+    cfg = TrackerConfig(process_noise=1e-6, position_floor=True)
+    tracker = Tracker(cfg)
+    cov = np.eye(6) * 0.04
+    for _ in range(20):
+        tracker.step(np.array([[5.0, 1.0, 1.5, 0.6, 0.0, 1.0]]), cov[None], np.zeros(1, int),
+                     0.2)
+    P = tracker.tracks.P[0, :2, :2]
+    assert np.linalg.eigvalsh(P - 0.04 * np.eye(2)).min() > -1e-12
+    plain = Tracker(TrackerConfig(process_noise=1e-6))
+    for _ in range(20):
+        plain.step(np.array([[5.0, 1.0, 1.5, 0.6, 0.0, 1.0]]), cov[None], np.zeros(1, int), 0.2)
+    assert np.trace(plain.tracks.P[0, :2, :2]) < 0.2 * np.trace(P)  # averaging shrinks it
