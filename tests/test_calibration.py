@@ -19,14 +19,13 @@ from uncertain_objects.calibration import (
     FORMAT_VERSION,
     Calibrator,
     ClassCalibration,
-    _heading_terms,
-    _log_g,
     conformal_level,
     fit_variance_scales,
     min_calibration_size,
     scale_covariances,
     true_parameters,
 )
+from uncertain_objects.variance_scales import _heading_terms, _log_g
 from uncertain_objects.hull import confidence_hull, confidence_hulls
 from uncertain_objects.matching import match_boxes
 
