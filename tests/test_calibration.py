@@ -25,9 +25,9 @@ from uncertain_objects.calibration import (
     scale_covariances,
     true_parameters,
 )
-from uncertain_objects.variance_scales import _heading_terms, _log_g
 from uncertain_objects.hull import confidence_hull, confidence_hulls
 from uncertain_objects.matching import match_boxes
+from uncertain_objects.variance_scales import _heading_terms, _log_g
 
 FACTORS = (0.5, 2.0)
 
