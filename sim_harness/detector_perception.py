@@ -141,7 +141,10 @@ class DetectorPerception:
         geo = GridGeometry(float(self.spec.x_range[0]), float(self.spec.y_range[0]),
                            float(self.spec.cell_size))
         mode = det.config.default_mode if s.mode is None else MCMode.parse(s.mode)
-        with torch.no_grad():
+        # MC dropout draws from torch's generator: seed it from the episode's stream so
+        # a seed gives the same episode, without touching the caller's torch state
+        with torch.random.fork_rng(devices=[]), torch.no_grad():
+            torch.manual_seed(int(rng.integers(2**62)))
             found = run_inference(det.model, grid, geo, int(s.passes), mode, det.settings)
         found = found.select(np.flatnonzero(found.scores >= s.min_score))
         boxes = found.to_uncertain_boxes()

@@ -17,7 +17,7 @@ def _scene(ego_yaw: float) -> Scene:
     # cars ahead and behind in the ego lane and beside it; road frame, y to the left
     xy = np.array([[215.0, 0.0], [228.0, -4.0], [184.0, 0.0], [195.0, 4.0]])
     return Scene(time=0.0, ids=np.array([7, 3, 11, 5]), xy=xy, yaw=np.zeros(4),
-                 length=np.full(4, 5.0), width=np.full(4, 2.0),
+                 length=np.array([3.9, 4.2, 3.7, 4.0]), width=np.array([1.6, 1.7, 1.6, 1.65]),
                  velocity=np.column_stack([np.full(4, 20.0), np.zeros(4)]),
                  ego=np.array([200.0, 0.0, ego_yaw, 20.0]), ego_length=5.0, ego_width=2.0,
                  lanes_y=np.array([4.0, 0.0, -4.0]), lane_width=4.0, crashed=False)
@@ -42,6 +42,22 @@ def test_finds_cars_ahead_and_behind_in_the_road_frame(ego_yaw):
     assert set(perception.timings) == {"scan", "gridmap", "detector"}
 
 
+def test_same_rng_same_detections_whatever_torch_state():
+    import torch
+
+    perception = make_perception(SimConfig(perception="detector",
+                                           detector=DetectorSettings(passes=4)))
+    runs = []
+    for torch_seed in (1, 2):
+        perception._look_seed = None
+        torch.manual_seed(torch_seed)
+        before = torch.random.get_rng_state()
+        runs.append(perception.detect(_scene(0.0), np.random.default_rng(5)))
+        assert torch.equal(torch.random.get_rng_state(), before)  # caller's state kept
+    np.testing.assert_array_equal(runs[0].mean, runs[1].mean)
+    np.testing.assert_array_equal(runs[0].cov, runs[1].cov)
+
+
 def test_vehicle_looks_stay_fixed_over_an_episode():
     perception = make_perception(SimConfig(perception="detector",
                                            detector=DetectorSettings(passes=1)))
@@ -59,6 +75,9 @@ def test_detector_episode_with_the_calibrated_hull():
                   detector=DetectorSettings(passes=2),
                   planner=replace(base.planner, hull="calibrated", p=0.9))
     r = run_episode(cfg, 0)
+    from sim_harness.sweep import rows_to_csv
+
+    assert rows_to_csv([run_episode(cfg, 0).row]) == rows_to_csv([r.row])  # same seed
     assert r.row["perception"] == "detector" and r.row["hull"] == "calibrated"
     assert r.row["steps"] == 7 and r.row["faults_exception"] == 0
     for stage in ("scan", "gridmap", "detector"):
