@@ -137,6 +137,12 @@ class TrackerConfig:
     max_misses : a track dies after this many frames without a detection.
     confirm_hits : detections before a track is handed to the planner (a new track's
         velocity is still the prior's, and its predicted hull would span lanes).
+    min_measurement_std : floor on a detection's position noise [m] in the filter
+        (:func:`sim_harness.tracker.measurement_floor`). With zero reported variance
+        (oracle perception) the filter would trust every position exactly, its
+        predicted covariance would shrink to the process noise, and a braking or
+        lane-changing car would fall out of the gate, its track re-born and never
+        confirmed. Reported noise above the floor is used as it is.
     position_floor : keep each track's position covariance at least its last
         detection's (:func:`sim_harness.tracker.position_floor`): for detectors whose
         errors repeat from frame to frame (a lidar detector sees a car's same near side
@@ -148,12 +154,16 @@ class TrackerConfig:
     birth_speed_std: float = 6.0
     max_misses: int = 3
     confirm_hits: int = 3
+    min_measurement_std: float = 0.1
     position_floor: bool = False
 
     def __post_init__(self) -> None:
         _positive("process_noise", self.process_noise)
         _positive("gate_chi2", self.gate_chi2)
         _positive("birth_speed_std", self.birth_speed_std)
+        if not (self.min_measurement_std >= 0):
+            raise ValueError(f"min_measurement_std must be >= 0, got "
+                             f"{self.min_measurement_std!r}")
         if self.max_misses < 0:
             raise ValueError(f"max_misses must be >= 0, got {self.max_misses!r}")
 

@@ -54,21 +54,12 @@ def _task(args: tuple[int, SimConfig, int]) -> tuple[int, int, dict, dict]:
     return index, seed, result.row, result.timings
 
 
-#: Settings added after journals were first written: left out of the key at these
-#: values (their defaults, which reproduce the episodes of before), so old journals
-#: keep their keys.
-_KEY_DEFAULTS = {("env", "vehicle_size"): "highway-env", ("tracker", "position_floor"): False}
-
-
 def setting_key(cfg: SimConfig) -> str:
     """A short hash of everything that shapes a setting's episodes (a changed setting
     gets a new key; the detector settings count only for detector perception)."""
     d = cfg.to_dict()
     if cfg.perception != "detector":
         d.pop("detector", None)
-    for (group, name), default in _KEY_DEFAULTS.items():
-        if d[group][name] == default:
-            del d[group][name]
     text = json.dumps(d, sort_keys=True, default=repr)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 

@@ -64,6 +64,21 @@ def kf_update(x: np.ndarray, P: np.ndarray, z: np.ndarray,
     return x_new, 0.5 * (P_new + P_new.transpose(0, 2, 1))
 
 
+def measurement_floor(R: np.ndarray, min_std: float) -> np.ndarray:
+    """Position noises R (N, 2, 2) raised to at least ``min_std**2`` times the identity.
+
+    Adds the positive part of ``min_std**2 I - R``, so an R already above the floor is
+    returned unchanged (bit for bit) and a zero R (oracle perception) becomes
+    ``min_std**2 I``.
+    """
+    if min_std <= 0 or R.shape[0] == 0:
+        return R
+    w, V = np.linalg.eigh(min_std ** 2 * np.eye(2)[None] - R)
+    if not np.any(w > 0):
+        return R
+    return R + np.einsum("nij,nj,nkj->nik", V, np.maximum(w, 0.0), V)
+
+
 def position_floor(P: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Raise the position block of covariances P (N, 4, 4) to at least R (N, 2, 2).
 
@@ -184,7 +199,7 @@ def tracker_step(tracks: Tracks, det_mean: np.ndarray, det_cov: np.ndarray,
     x, P = kf_predict(tracks.x, tracks.P, dt, cfg.process_noise)
     tr = Tracks(tracks.ids.copy(), x, P, tracks.shape_mean.copy(), tracks.shape_cov.copy(),
                 tracks.misses + 1, tracks.hits.copy(), tracks.truth.copy())
-    z, R = det_mean[:, :2], det_cov[:, :2, :2]
+    z, R = det_mean[:, :2], measurement_floor(det_cov[:, :2, :2], cfg.min_measurement_std)
     rows, cols = associate(mahalanobis2(tr.x, tr.P, z, R), cfg.gate_chi2)
     if rows.size:
         xu, Pu = kf_update(tr.x[rows], tr.P[rows], z[cols], R[cols])

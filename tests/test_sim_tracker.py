@@ -190,3 +190,37 @@ def test_position_floor_keeps_a_static_track_as_uncertain_as_its_detections():
     for _ in range(20):
         plain.step(np.array([[5.0, 1.0, 1.5, 0.6, 0.0, 1.0]]), cov[None], np.zeros(1, int), 0.2)
     assert np.trace(plain.tracks.P[0, :2, :2]) < 0.2 * np.trace(P)  # averaging shrinks it
+
+
+def test_measurement_floor_leaves_noise_above_it_untouched():
+    from sim_harness.tracker import measurement_floor
+
+    R = np.array([[[0.04, 0.01], [0.01, 0.03]], [[0.0, 0.0], [0.0, 0.0]],
+                  [[0.02, 0.0], [0.0, 0.0001]]])
+    F = measurement_floor(R, 0.1)
+    np.testing.assert_array_equal(F[0], R[0])  # above the floor: bit for bit
+    np.testing.assert_allclose(F[1], 0.01 * np.eye(2), atol=1e-15)
+    np.testing.assert_allclose(F[2], np.diag([0.02, 0.01]), atol=1e-15)
+    assert measurement_floor(R, 0.0) is R
+
+
+def test_measurement_floor_keeps_an_exact_lane_changer_tracked():
+    # zero-variance detections of a car changing lane in 1.5 s: without a floor the
+    # filter trusts each position exactly, the gate drops the car and its track is
+    # re-born; the default floor halves the re-births, a 0.2 m floor removes them
+    dt, n = 0.2, 30
+    t = dt * np.arange(n)
+    s = np.clip((t - 1.0) / 1.5, 0.0, 1.0)
+    xy = np.column_stack([20.0 + 22.0 * t, 4.0 * (3 * s ** 2 - 2 * s ** 3)])
+
+    def births(floor):
+        tracker = Tracker(TrackerConfig(min_measurement_std=floor))
+        tracker.velocity_prior = np.array([25.0, 0.0])
+        for k in range(n):
+            mean = np.array([[*xy[k], 1.5, 0.6, 0.0, 1.0]])
+            tracker.step(mean, np.zeros((1, 6, 6)), np.zeros(1, int), dt if k else 0.0)
+        return tracker.next_id
+
+    assert births(0.0) == 3
+    assert births(TrackerConfig().min_measurement_std) == 2
+    assert births(0.2) == 1
