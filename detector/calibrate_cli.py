@@ -40,6 +40,9 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frames", type=int, default=0, help="first N frames only (0 = all)")
     p.add_argument("--min-samples", type=int, default=50,
                    help="smallest class given its own fit (others use the pooled fit)")
+    p.add_argument("--distance-bins", default="20,40",
+                   help="inner edges [m] of the distance bins that get their own conformal "
+                        "level (default 20,40; 'none' for one level per class)")
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
     p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0 = default)")
     p.add_argument("--seed", type=int, default=0)
@@ -132,9 +135,20 @@ def collect_matches(det, ds, T: int = 15, frames: int = 0, progress: bool = True
     return {"boxes": allb, "corners": allc, "counts": counts, "frames": n}
 
 
-def fit_and_summarise(data: dict, min_samples: int = 50):
+def parse_bins(text: str) -> tuple[float, ...]:
+    """``'20,40'`` -> (20.0, 40.0); ``'none'`` or ``''`` -> (); CommandError otherwise."""
+    if text.strip().lower() in ("", "none"):
+        return ()
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise CommandError(f"--distance-bins must be comma-separated metres or 'none', "
+                           f"got {text!r}") from None
+
+
+def fit_and_summarise(data: dict, min_samples: int = 50, distance_bins=()):
     """Fit a Calibrator on :func:`collect_matches` output; CommandError when n is too
-    small. Returns ``(calibrator, summary dict)``."""
+    small or the bins are bad. Returns ``(calibrator, summary dict)``."""
     from uncertain_objects import Calibrator
     from uncertain_objects.calibration import DEFAULT_P_LEVELS, min_calibration_size
 
@@ -145,7 +159,11 @@ def fit_and_summarise(data: dict, min_samples: int = 50):
         raise CommandError(f"only n={k} matched detections ({per_class}) in "
                            f"{data['frames']} frames: calibration for p={max(DEFAULT_P_LEVELS)} "
                            f"needs n >= {need}; use more frames (--frames) or a larger split")
-    cal = Calibrator.fit(data["boxes"], data["corners"], min_samples=min_samples)
+    try:
+        cal = Calibrator.fit(data["boxes"], data["corners"], min_samples=min_samples,
+                             distance_bins=distance_bins)
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
     summary = cal.summary()
     rates = {}
     for c, v in data["counts"].items():
@@ -162,6 +180,10 @@ def _print_summary(summary: dict, out: Path) -> None:
         lv = ", ".join(f"{p}->{'-' if q is None else f'{q:.4g}'}"
                        for p, q in e["levels"].items())
         print(f"  {name:<10} n={e['n']:<5} ({e['source']}) scales: {sc}; levels: {lv}")
+        for rng, lev in e.get("distance_levels", {}).items():
+            txt = lev if isinstance(lev, str) else ", ".join(
+                f"{p}->{'-' if q is None else f'{q:.4g}'}" for p, q in lev.items())
+            print(f"  {'':<10} {rng:<12} {txt}")
     for c, r in summary["rates"].items():
         mr = "-" if r["miss_rate"] is None else f"{100 * r['miss_rate']:.1f} %"
         fr = "-" if r["false_positive_rate"] is None else f"{100 * r['false_positive_rate']:.1f} %"
@@ -189,10 +211,11 @@ def _run(args: argparse.Namespace) -> int:
         logging.getLogger(__name__).warning(
             "the checkpoint does not record its training data; make sure split 'train' "
             "of %s is not what it was trained on", args.data)
+    bins = parse_bins(args.distance_bins)
     ds = KittiDataset(args.data, args.split)
     data = collect_matches(det, ds, T=args.T, frames=args.frames,
                            progress=not args.no_progress, seed=args.seed)
-    cal, summary = fit_and_summarise(data, args.min_samples)
+    cal, summary = fit_and_summarise(data, args.min_samples, bins)
     doc = json.loads(cal.to_json())
     doc["provenance"] = {"data": str(Path(args.data).resolve()), "split": args.split,
                          "model": str(model), "weights": str(wpath), "frames": data["frames"],

@@ -66,6 +66,14 @@ def test_evaluate_command_tiny_model_then_redraw(tiny_kitti, tiny_checkpoint, tm
     old = json.loads(before)["models"][str(tiny_checkpoint)]
     assert after["models"][str(tiny_checkpoint)]["ap"] == old["ap"]
     assert (out / "report.md").is_file()
+    # --resume reuses the cache collected with the same data, split, T and frames ...
+    assert main(args + ["--resume"]) == 0
+    assert json.loads((out / "report.json").read_text())["models"][str(tiny_checkpoint)][
+        "ap"] == old["ap"]
+    # ... and collects afresh (here: loads the detector) when they differ
+    with pytest.raises(AssertionError, match="must not load"):
+        main([a if a != "2" or i != args.index("--frames") + 1 else "1"
+              for i, a in enumerate(args)] + ["--resume"])
 
 
 def test_redraw_without_cache_is_a_clear_error(tmp_path, capsys):

@@ -24,7 +24,12 @@ both at run time. "Calibrated hull" always means both steps.
    probability >= p (split conformal prediction; Vovk et al. 2005, Lei et al. 2018),
    whether or not step 1 left the variances right. Step 1 makes the hulls' *shape*
    right (which group to widen), step 2 makes the *level* exact. The sorted scores
-   are kept, so any p can be asked at run time.
+   are kept, so any p can be asked at run time. With ``distance_bins`` the level is
+   fitted per class and distance bin (Mondrian conformal prediction): the guarantee
+   then holds within each bin, where one level per class holds only on average over
+   the calibration set's mix of distances (a detector whose variances are too small
+   far away and too large near by would get near hulls that over-cover and far ones
+   that under-cover).
 
 Assumptions
 -----------
@@ -66,7 +71,8 @@ from uncertain_objects.variance_scales import (
 )
 
 FORMAT_NAME = "uncertain_objects.Calibrator"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2 added distance bins
+READABLE_VERSIONS = (1, 2)
 DEFAULT_P_LEVELS = (0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99)
 DEFAULT_MIN_SAMPLES = 50
 
@@ -102,6 +108,9 @@ class ClassCalibration:
     n : int, matched detections it was fitted on.
     scales, scale_se, n_used : as in :class:`ScaleFit`.
     scores : tuple of n float, sorted conformal scores of the scaled boxes.
+    bin_scores : per distance bin of the calibrator, the sorted scores of the boxes in
+        that bin, or None where the bin held too few (it then uses ``scores``); empty
+        without distance bins.
     """
 
     label: str
@@ -110,10 +119,17 @@ class ClassCalibration:
     scale_se: tuple[float, float, float]
     n_used: tuple[int, int, int]
     scores: tuple[float, ...]
+    bin_scores: tuple[tuple[float, ...] | None, ...] = ()
 
-    def level(self, p: float) -> float:
-        """Calibrated joint-hull level for nominal p (see :func:`conformal_level`)."""
-        return conformal_level(self.scores, p)
+    def level(self, p: float, bin_index: int | None = None) -> float:
+        """Calibrated joint-hull level for nominal p (see :func:`conformal_level`), in
+        distance bin ``bin_index`` when given and the bin has its own scores."""
+        return conformal_level(self._scores(bin_index), p)
+
+    def _scores(self, bin_index: int | None) -> tuple[float, ...]:
+        if bin_index is None or not self.bin_scores or self.bin_scores[bin_index] is None:
+            return self.scores
+        return self.bin_scores[bin_index]
 
 
 POOLED = "*"
@@ -134,18 +150,37 @@ def _as_boxes(boxes) -> UncertainBoxes:
                      f"got {type(boxes).__name__}")
 
 
-def _scores(boxes: UncertainBoxes, corners: np.ndarray) -> tuple[float, ...]:
-    """Sorted conformal scores: the coverage level of each true footprint."""
-    return tuple(np.sort(coverage_level(boxes, corners)).tolist())
-
-
-def _fit_one(label: str, boxes: UncertainBoxes, truth: np.ndarray,
-             corners: np.ndarray) -> ClassCalibration:
+def _fit_one(label: str, boxes: UncertainBoxes, truth: np.ndarray, corners: np.ndarray,
+             bins: np.ndarray, need: int) -> ClassCalibration:
     fit = fit_variance_scales(boxes.mean, boxes.cov, truth)
     scaled = UncertainBoxes(boxes.mean, cov=scale_covariances(boxes.cov, fit.scales),
                             labels=boxes.labels, scores=boxes.scores)
+    scores = np.asarray(coverage_level(scaled, corners), dtype=np.float64)
+    per_bin: list[tuple[float, ...] | None] = []
+    if len(bins):
+        which = distance_bin(boxes.mean, bins)
+        for b in range(len(bins) + 1):
+            sel = scores[which == b]
+            per_bin.append(tuple(np.sort(sel).tolist()) if sel.size >= need else None)
     return ClassCalibration(label, len(boxes), fit.scales, fit.scale_se, fit.n_used,
-                            _scores(scaled, corners))
+                            tuple(np.sort(scores).tolist()), tuple(per_bin))
+
+
+def distance_bin(mean: np.ndarray, bins) -> np.ndarray:
+    """Index (N,) of the distance bin of each box centre ``hypot(x, y)`` (sensor frame):
+    bin b holds distances in ``[bins[b-1], bins[b])``, bin 0 those below ``bins[0]``."""
+    mean = np.asarray(mean, dtype=np.float64).reshape(-1, 6)
+    return np.searchsorted(np.asarray(bins, dtype=np.float64),
+                           np.hypot(mean[:, 0], mean[:, 1]), side="right")
+
+
+def _check_bins(distance_bins) -> tuple[float, ...]:
+    bins = tuple(float(b) for b in (distance_bins or ()))
+    if not all(math.isfinite(b) and b > 0 for b in bins) or \
+            any(b >= c for b, c in zip(bins, bins[1:])):
+        raise ValueError(f"distance_bins must be positive, finite and increasing [m], "
+                         f"got {distance_bins!r}")
+    return bins
 
 
 def _check_p_levels(p_levels) -> tuple[float, ...]:
@@ -173,6 +208,11 @@ class Calibrator:
     p_levels : tuple of float, the nominal levels checked at fit time (every one is
         available for every class); others may be asked if n allows.
     min_samples : int, the smallest class size given its own fit.
+    distance_bins : inner edges [m] of the distance bins (empty: none). With bins the
+        conformal level is fitted per class *and* distance bin (Mondrian conformal
+        prediction), so coverage holds at each distance, not only on average over the
+        calibration set's distances; the variance scales stay per class. A bin with too
+        few detections for max(p_levels) uses its class's level.
 
     Examples
     --------
@@ -190,13 +230,15 @@ class Calibrator:
     fallback: tuple[tuple[str, int, str], ...] = ()
     p_levels: tuple[float, ...] = DEFAULT_P_LEVELS
     min_samples: int = DEFAULT_MIN_SAMPLES
+    distance_bins: tuple[float, ...] = ()
 
     # ---- fitting
 
     @classmethod
     def fit(cls, boxes, true_corners, labels: Sequence[str] | None = None,
             p_levels: Sequence[float] = DEFAULT_P_LEVELS,
-            min_samples: int = DEFAULT_MIN_SAMPLES) -> Calibrator:
+            min_samples: int = DEFAULT_MIN_SAMPLES,
+            distance_bins: Sequence[float] = ()) -> Calibrator:
         """Fit both steps on held-out matched detections.
 
         Parameters
@@ -211,6 +253,8 @@ class Calibrator:
         p_levels : nominal levels that must be available for every class; a class too
             small for the highest one falls back to the pooled fit.
         min_samples : int, classes with fewer matched detections fall back too.
+        distance_bins : inner bin edges [m] of the box centres' distance from the
+            sensor, e.g. ``(20, 40)``; empty (default) for one level per class.
 
         Returns
         -------
@@ -238,26 +282,28 @@ class Calibrator:
         if isinstance(min_samples, bool) or not isinstance(min_samples, (int, np.integer)) \
                 or min_samples < 1:
             raise ValueError(f"min_samples must be a positive int, got {min_samples!r}")
+        bins = _check_bins(distance_bins)
         need = max(int(min_samples), min_calibration_size(levels[-1]))
         if k < min_calibration_size(levels[-1]):
             raise ValueError(f"n={k} matched detections are too few for p={levels[-1]}: "
                              f"need n >= {min_calibration_size(levels[-1])}")
 
-        pooled = _fit_one(POOLED, bx, params, corners)
+        edges = np.asarray(bins)
+        pooled = _fit_one(POOLED, bx, params, corners, edges, need)
         own, fallback = [], []
         names = sorted(set(labels))
         for name in names:
             idx = np.flatnonzero(labels == name)
             if idx.size >= need and len(names) == 1:  # the pooled fit is this class's fit
                 own.append(ClassCalibration(name, pooled.n, pooled.scales, pooled.scale_se,
-                                            pooled.n_used, pooled.scores))
+                                            pooled.n_used, pooled.scores, pooled.bin_scores))
             elif idx.size >= need:
-                own.append(_fit_one(name, bx[idx], params[idx], corners[idx]))
+                own.append(_fit_one(name, bx[idx], params[idx], corners[idx], edges, need))
             else:
                 fallback.append((name, int(idx.size),
                                  f"n={idx.size} < {need} (min_samples={min_samples}, "
                                  f"p={levels[-1]} needs {min_calibration_size(levels[-1])})"))
-        return cls(pooled, tuple(own), tuple(fallback), levels, int(min_samples))
+        return cls(pooled, tuple(own), tuple(fallback), levels, int(min_samples), bins)
 
     # ---- run time
 
@@ -272,21 +318,43 @@ class Calibrator:
         """Variance scales (position, extent, heading) used for ``label``."""
         return self.for_label(label).scales
 
-    def level(self, p: float, label: str = "Car") -> float:
+    def level(self, p: float, label: str = "Car", distance: float | None = None) -> float:
         """Calibrated joint-hull level for nominal p and class ``label``.
 
+        With distance bins and ``distance`` [m] (the box centre's distance from the
+        sensor) the level of that bin; without, the class's level over all distances.
         A level below :data:`MIN_LEVEL` (scores of 0) is returned as ``MIN_LEVEL``.
         Raises ValueError when the class's calibration set is too small for p, or when
         the level would be 1 (some calibration footprint lies outside every joint hull,
         e.g. a detection with zero variance that missed its object).
         """
-        q = self.for_label(label).level(p)
+        b = None
+        if distance is not None and self.distance_bins:
+            b = int(np.searchsorted(np.asarray(self.distance_bins), float(distance),
+                                    side="right"))
+        q = self.for_label(label).level(p, b)
         if q < MIN_LEVEL:  # footprints held by the smallest hull coverage_level tries
             return MIN_LEVEL
         if not q < 1.0:
             raise ValueError(f"calibrated level for p={p}, label={label!r} is {q}: no joint "
                              f"hull level below 1 held enough calibration footprints")
         return q
+
+    def levels(self, boxes, p: float) -> np.ndarray:
+        """Calibrated level (K,) for each box: by its label and, with distance bins,
+        the distance of its centre from the sensor. ValueError as in :meth:`level`."""
+        p = check_probability("p", p)
+        bx = _as_boxes(boxes)
+        d = np.hypot(bx.mean[:, 0], bx.mean[:, 1])
+        which = (distance_bin(bx.mean, self.distance_bins) if self.distance_bins
+                 else np.zeros(len(bx), dtype=np.int64))
+        out = np.empty(len(bx))
+        labels = np.array(bx.labels, dtype=object)
+        for key in sorted({(str(lab), int(b)) for lab, b in zip(labels, which)}):
+            sel = (labels == key[0]) & (which == key[1])
+            dist = float(d[sel][0]) if self.distance_bins else None
+            out[sel] = self.level(p, key[0], dist)
+        return out
 
     def apply(self, boxes):
         """Boxes with calibrated (scaled) covariances.
@@ -339,16 +407,16 @@ class Calibrator:
 
     def hulls(self, boxes, p: float = 0.95) -> list[Hull]:
         """:meth:`hull` for a batch (UncertainBoxes or list of UncertainBox), in order;
-        one vectorised :func:`confidence_hulls` call per class."""
+        one vectorised :func:`confidence_hulls` call per calibrated level (class and
+        distance bin)."""
         p = check_probability("p", p)
         bx = self.apply(_as_boxes(boxes))
-        labels = np.array(bx.labels, dtype=object)
+        q = self.levels(bx, p)
         out: list[Hull | None] = [None] * len(bx)
-        for name in sorted(set(bx.labels)):
-            idx = np.flatnonzero(labels == name)
-            q = self.level(p, name)
-            for i, h in zip(idx, confidence_hulls(bx[idx], q, method="joint")):
-                out[i] = Hull(h.vertices, p=p, method="joint", level=q)
+        for level in sorted(set(q.tolist())):
+            idx = np.flatnonzero(q == level)
+            for i, h in zip(idx, confidence_hulls(bx[idx], level, method="joint")):
+                out[i] = Hull(h.vertices, p=p, method="joint", level=level)
         return out
 
     # ---- reporting and persistence
@@ -363,14 +431,27 @@ class Calibrator:
                     levels[str(p)] = self.for_label(c.label).level(p)
                 except ValueError:
                     levels[str(p)] = None
-            return {"n": c.n, "source": source,
-                    "scales": dict(zip(GROUPS, c.scales)),
-                    "scale_se": dict(zip(GROUPS, c.scale_se)),
-                    "n_used": dict(zip(GROUPS, c.n_used)),
-                    "levels": levels}
+            e = {"n": c.n, "source": source,
+                 "scales": dict(zip(GROUPS, c.scales)),
+                 "scale_se": dict(zip(GROUPS, c.scale_se)),
+                 "n_used": dict(zip(GROUPS, c.n_used)),
+                 "levels": levels}
+            if self.distance_bins:
+                edges = (0.0, *self.distance_bins, math.inf)
+                e["distance_levels"] = {}
+                for b, scores in enumerate(c.bin_scores):
+                    name = f"{edges[b]:g}-{edges[b + 1]:g} m"
+                    if scores is None:
+                        e["distance_levels"][name] = "class level (too few)"
+                        continue
+                    e["distance_levels"][name] = {
+                        str(p): (c.level(p, b) if len(scores) >= min_calibration_size(p)
+                                 else None) for p in self.p_levels}
+            return e
 
         out = {"format": FORMAT_NAME, "version": FORMAT_VERSION,
                "p_levels": list(self.p_levels), "min_samples": self.min_samples,
+               "distance_bins": list(self.distance_bins),
                "pooled": entry(self.pooled, "pooled"), "classes": {}}
         for c in self.classes:
             out["classes"][c.label] = entry(c, "own")
@@ -386,17 +467,20 @@ class Calibrator:
         def cc(c: ClassCalibration) -> dict:
             return {"label": c.label, "n": c.n, "scales": list(c.scales),
                     "scale_se": [_enc(v) for v in c.scale_se], "n_used": list(c.n_used),
-                    "scores": list(c.scores)}
+                    "scores": list(c.scores),
+                    "bin_scores": [None if b is None else list(b) for b in c.bin_scores]}
 
         return json.dumps({
             "format": FORMAT_NAME, "version": FORMAT_VERSION,
             "p_levels": list(self.p_levels), "min_samples": self.min_samples,
+            "distance_bins": list(self.distance_bins),
             "pooled": cc(self.pooled), "classes": [cc(c) for c in self.classes],
             "fallback": [list(f) for f in self.fallback]})
 
     @classmethod
     def from_json(cls, text: str) -> Calibrator:
-        """Parse :meth:`to_json` output; refuses other formats and unknown versions."""
+        """Parse :meth:`to_json` output (format versions 1 and 2; version 1 has no
+        distance bins); refuses other formats and unknown versions."""
         try:
             d = json.loads(text)
         except json.JSONDecodeError as e:
@@ -404,19 +488,23 @@ class Calibrator:
         if not isinstance(d, Mapping) or d.get("format") != FORMAT_NAME:
             got = d.get("format") if isinstance(d, Mapping) else type(d).__name__
             raise ValueError(f"format must be {FORMAT_NAME!r}, got {got!r}")
-        if d.get("version") != FORMAT_VERSION:
+        if d.get("version") not in READABLE_VERSIONS:
             raise ValueError(f"version {d.get('version')!r} of {FORMAT_NAME} is not "
-                             f"supported (this library reads version {FORMAT_VERSION})")
+                             f"supported (this library reads versions "
+                             f"{', '.join(map(str, READABLE_VERSIONS))})")
         try:
             def cc(e: Mapping) -> ClassCalibration:
                 return ClassCalibration(
                     str(e["label"]), int(e["n"]), tuple(float(v) for v in e["scales"]),
                     tuple(_dec(v) for v in e["scale_se"]), tuple(int(v) for v in e["n_used"]),
-                    tuple(float(v) for v in e["scores"]))
+                    tuple(float(v) for v in e["scores"]),
+                    tuple(None if b is None else tuple(float(v) for v in b)
+                          for b in e.get("bin_scores", ())))
 
             return cls(cc(d["pooled"]), tuple(cc(e) for e in d["classes"]),
                        tuple((str(a), int(b), str(c)) for a, b, c in d["fallback"]),
-                       tuple(float(p) for p in d["p_levels"]), int(d["min_samples"]))
+                       tuple(float(p) for p in d["p_levels"]), int(d["min_samples"]),
+                       _check_bins(d.get("distance_bins", ())))
         except (KeyError, TypeError, ValueError) as e:
             raise ValueError(f"calibration file is malformed: {e!r}") from None
 

@@ -44,6 +44,9 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frames", type=int, default=0, help="first N frames only (0 = all)")
     p.add_argument("--T", type=int, default=15, help="MC passes")
     p.add_argument("--out", required=True, help="report folder")
+    p.add_argument("--resume", action="store_true",
+                   help="reuse OUT/cache/<model> where it holds the same data, split, T "
+                        "and frames (a long multi-model run picks up where it stopped)")
     p.add_argument("--redraw", action="store_true",
                    help="rebuild tables and figures from OUT/cache without the detector")
     p.add_argument("--max-mc", type=int, default=300,
@@ -225,6 +228,23 @@ def _provenance_warnings(cals: dict, names: dict, data, split) -> list[str]:
     return out
 
 
+def _reusable_cache(folder: Path, args: argparse.Namespace, ds):
+    """The cache in ``folder`` if it was collected on the same data, split, T and
+    frames as this run asks for, else None."""
+    from detector.report.cache import load_cache
+
+    try:
+        cache = load_cache(folder)
+    except (FileNotFoundError, ValueError):
+        return None
+    meta = cache.meta
+    frames = len(ds) if args.frames <= 0 else min(args.frames, len(ds))
+    same = (str(Path(meta.get("data", "")).resolve()) == str(Path(args.data).resolve())
+            and meta.get("split") == args.split and meta.get("T") == args.T
+            and len(meta.get("frame_ids", ())) == frames)
+    return cache if same else None
+
+
 def _run(args: argparse.Namespace) -> int:
     import torch
 
@@ -250,6 +270,12 @@ def _run(args: argparse.Namespace) -> int:
 
         ds = KittiDataset(args.data, args.split)
         for m in models:
+            if args.resume:
+                reused = _reusable_cache(cache_root / _slug(m), args, ds)
+                if reused is not None:
+                    print(f"evaluate: {m}: reusing {cache_root / _slug(m)}")
+                    caches[m] = reused
+                    continue
             det = load_detector(m, device=args.device)
             cache = collect(det, ds, model=m, T=args.T, frames=args.frames,
                             timing_frames=args.timing_frames,

@@ -100,16 +100,16 @@ def coverage_curve(boxes: UncertainBoxes, corners, calibrator: Calibrator | None
     if calibrator is not None:
         scaled = calibrator.apply(boxes)
         lev_c = np.asarray(coverage_level(scaled, corners))
-        labels = list(boxes.labels)
+        labels = np.array(boxes.labels, dtype=object)
         vals = []
         for p in p_grid:
-            q = {}
-            for name in set(labels):
+            qs = np.full(len(boxes), np.nan)
+            for name in set(labels.tolist()):  # per class (and distance bin, if any)
+                idx = np.flatnonzero(labels == name)
                 try:
-                    q[name] = calibrator.level(float(p), name)
+                    qs[idx] = calibrator.levels(boxes[idx], float(p))
                 except ValueError:
-                    q[name] = np.nan
-            qs = np.array([q[lab] for lab in labels])
+                    pass
             ok = np.isfinite(qs)
             vals.append(float((lev_c[ok] <= qs[ok]).mean()) if ok.any() else None)
         out["calibrated"] = vals
