@@ -37,6 +37,7 @@ def test_finds_the_real_pedestrian_and_cyclist_without_real_training_data(det):
     for fid, cls in (("000000", "Pedestrian"), ("000001", "Cyclist")):
         points, objs, gt = _frame(fid)
         (i,) = [k for k, o in enumerate(objs) if o.type == cls]
+        torch.manual_seed(0)  # the MC-dropout passes
         boxes = det.detect(points, T=15)
         same = np.flatnonzero(np.asarray(boxes.labels) == cls)
         assert len(same), f"no {cls} detected in {fid}"
