@@ -239,8 +239,11 @@ def _reusable_cache(folder: Path, args: argparse.Namespace, ds):
         return None
     meta = cache.meta
     frames = len(ds) if args.frames <= 0 else min(args.frames, len(ds))
+    # a configuration without dropout runs (and records) T = 1 whatever T was asked
+    t_ok = meta.get("T") == args.T or (meta.get("T") == 1 and meta.get("mode") ==
+                                       "deterministic")
     same = (str(Path(meta.get("data", "")).resolve()) == str(Path(args.data).resolve())
-            and meta.get("split") == args.split and meta.get("T") == args.T
+            and meta.get("split") == args.split and t_ok
             and len(meta.get("frame_ids", ())) == frames)
     return cache if same else None
 
