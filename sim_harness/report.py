@@ -145,6 +145,8 @@ def pareto_plot(summary: dict, path: Path) -> None:
 
     fig, ax = plt.subplots(figsize=(8, 4.8))
     markers = "osD^v<>Ph*X"
+    n = len(summary["settings"])
+    colors = plt.get_cmap("tab10" if n <= 10 else "tab20")
     for i, s in enumerate(summary["settings"]):
         x, y = s["progress_vs_oracle"], s["collision_rate"]
         if x is None:
@@ -154,7 +156,8 @@ def pareto_plot(summary: dict, path: Path) -> None:
         xerr = [[x - xl], [xh - x]] if xl is not None else None
         # A legend, not labels at the points: settings often share a point.
         ax.errorbar(x, y, xerr=xerr, yerr=[[y - yl], [yh - y]], fmt=markers[i % len(markers)],
-                    capsize=3, alpha=0.8, label=s["setting"].replace("/", " "))
+                    color=colors(i % colors.N), capsize=3, alpha=0.8,
+                    label=s["setting"].replace("/", " "))
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
     ax.set_xlabel("progress relative to the oracle planner (same seeds)")
