@@ -126,12 +126,21 @@ def markdown(summary: dict, timings: Sequence[dict] = ()) -> str:
             f"| {_f(s['mean_blocked_share'])} | {_f(s['mean_emergency_share'])} "
             f"| {_f(s['median_min_ttc_s'], 2)} | {faults} |")
     if timings:
-        stages = [k for k in timings[0] if k not in ("perception", "hull", "p",
-                                                     "miscalibration", "seed")]
-        tot = {k: sum(t[k] for t in timings) for k in stages}
+        from sim_harness.episode import STAGES
+
+        keys = list(dict.fromkeys(k for t in timings for k in t))
+        tot = {k: sum(t.get(k, 0.0) for t in timings) for k in STAGES if k in keys}
+        # detector perception's scan / grid map / detector are parts of "perceive"
+        parts = {k: sum(t.get(k, 0.0) for t in timings) for k in keys
+                 if k not in STAGES and k not in ("perception", "hull", "p",
+                                                  "miscalibration", "seed")}
         whole = sum(tot.values()) or 1.0
         lines += ["", "Wall time by stage (all episodes): " + ", ".join(
-            f"{k} {v:.1f} s ({100 * v / whole:.0f}%)" for k, v in tot.items()), ""]
+            f"{k} {v:.1f} s ({100 * v / whole:.0f}%)" for k, v in tot.items())]
+        if parts:
+            lines[-1] += "; of perceive: " + ", ".join(
+                f"{k} {v:.1f} s ({100 * v / whole:.0f}%)" for k, v in parts.items())
+        lines.append("")
     lines += ["", "![Pareto plot](pareto.png)", ""]
     return "\n".join(lines)
 

@@ -187,15 +187,20 @@ def _fmt(value) -> str:
 
 
 def rows_to_csv(rows: Sequence[dict]) -> str:
-    """CSV text with exact, platform-independent number formatting."""
+    """CSV text with exact, platform-independent number formatting.
+
+    The columns are the union of the rows' keys in first-seen order (detector
+    perception times stages the other modes lack); a row without a column leaves its
+    cell empty.
+    """
     if not rows:
         return ""
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
-    columns = list(rows[0])
+    columns = list(dict.fromkeys(c for r in rows for c in r))  # union, first-seen order
     writer.writerow(columns)
     for r in rows:
-        writer.writerow([_fmt(r[c]) for c in columns])
+        writer.writerow([_fmt(r[c]) if c in r else "" for c in columns])
     return buf.getvalue()
 
 

@@ -145,3 +145,20 @@ def test_resumed_sweep_runs_only_missing_episodes_and_matches(tmp_path, monkeypa
     ran.clear()
     run_sweep(other, [0], progress=False, journal=journal)
     assert ran == [(0, 0)]
+
+
+def test_csv_takes_the_union_of_columns():
+    text = rows_to_csv([{"a": 1.5, "b": True}, {"a": 2.0, "c": float("nan")}])
+    assert text == "a,b,c\n1.5,1,\n2.0,,nan\n"
+
+
+def test_report_with_detector_stage_timings(tmp_path):
+    base = _base(duration=1.0, vehicles=3)
+    settings = build_settings(base, ["median"], [0.9], [1.0])
+    rows, timings = run_sweep(settings, [0], progress=False)
+    timings[0] = {**timings[0], "scan": 0.5, "gridmap": 0.25, "detector": 1.0}
+    write_outputs(tmp_path, rows, timings)
+    text = (tmp_path / "report.md").read_text()
+    assert "of perceive: scan 0.5 s" in text
+    assert (tmp_path / "timings.csv").read_text().splitlines()[0].endswith(
+        "scan,gridmap,detector")
