@@ -187,7 +187,14 @@ def test_real_pedestrian_cells():
     inside = inside.reshape(spec.shape)
     assert inside.sum() >= 15  # 1.2 m x 0.48 m over 0.16 m cells
     top = m[2][inside].max() * spec.z_max
-    assert 1.6 < top < 2.1, top  # the label says 1.89 m tall
+    # the layer holds the highest return of those cells, counted from the raw points
+    i, j, ok = spec.world_to_cell(pts[:, :2])
+    h, w = spec.shape
+    mine = ok & inside[np.clip(i, 0, h - 1), np.clip(j, 0, w - 1)]
+    assert abs(top - (pts[mine, 2].max() - spec.ground_z)) < 1e-4, top
+    # and reaches within 10 cm of the labelled box's top (centre z + h / 2 above ground)
+    label_top = box[0, 2] + box[0, 5] / 2 - spec.ground_z
+    assert abs(top - label_top) < 0.1, (top, label_top)
     # behind the pedestrian (seen from the sensor) its shadow, in front of it nothing
     d = box[0, :2] / np.hypot(*box[0, :2])
     i, j, _ = spec.world_to_cell(np.outer([4.0, 6.0, 8.0, 12.0, 16.0], d))
