@@ -90,23 +90,41 @@ class Detector:
     def detect_detections(self, points, T: int = 15, mode: str | None = None, spec=None
                           ) -> Detections:
         """Like :meth:`detect`, returning numpy :class:`~detector.inference.Detections`."""
-        from detector.gridmap import build_gridmap
-
         spec = spec or self.spec
-        mode = self.config.default_mode if mode is None else MCMode.parse(mode)
-        if isinstance(T, bool) or not isinstance(T, (int, np.integer)) or T < 1:
-            raise ValueError(f"T must be an integer >= 1, got {T!r}")
+        T, mode = self._passes(T, mode)
         pts = check_points(points)
         if pts.shape[0] == 0:
             return Detections.empty()
+        return self.detect_grid(self._grid(pts, spec), T, mode, spec)
+
+    def grid(self, points, spec=None) -> torch.Tensor:
+        """The grid map (1, C, H, W) of one scan on ``spec`` (default: the training
+        spec), on the detector's device: the first half of :meth:`detect`."""
+        return self._grid(check_points(points), spec or self.spec)
+
+    def detect_grid(self, grid: torch.Tensor, T: int = 15, mode: str | None = None,
+                    spec=None) -> Detections:
+        """Detections in a grid map that :meth:`grid` built on the same ``spec``: the
+        second half of :meth:`detect`."""
+        spec = spec or self.spec
+        T, mode = self._passes(T, mode)
+        geo = GridGeometry(float(spec.x_range[0]), float(spec.y_range[0]),
+                           float(spec.cell_size))
+        return run_inference(self.model, grid.to(self.device), geo, T, mode, self.settings)
+
+    def _passes(self, T, mode) -> tuple[int, MCMode]:
+        if isinstance(T, bool) or not isinstance(T, (int, np.integer)) or T < 1:
+            raise ValueError(f"T must be an integer >= 1, got {T!r}")
+        return int(T), self.config.default_mode if mode is None else MCMode.parse(mode)
+
+    def _grid(self, pts: np.ndarray, spec) -> torch.Tensor:
+        from detector.gridmap import build_gridmap
+
         if len(spec.channels) != self.model.in_channels:
             raise ValueError(f"spec has {len(spec.channels)} layers, the model "
                              f"expects {self.model.in_channels}")
         grid = torch.from_numpy(np.ascontiguousarray(build_gridmap(pts, spec)))[None]
-        geo = GridGeometry(float(spec.x_range[0]), float(spec.y_range[0]),
-                           float(spec.cell_size))
-        return run_inference(self.model, grid.to(self.device), geo, int(T), mode,
-                             self.settings)
+        return grid.to(self.device)
 
     def detect(self, points, T: int = 15, mode: str | None = None, spec=None):
         """Detect objects in one lidar scan.

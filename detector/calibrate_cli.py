@@ -173,16 +173,18 @@ def fit_and_summarise(data: dict, min_samples: int = 50, distance_bins=()):
     return cal, summary
 
 
+def _levels_text(levels: dict) -> str:
+    return ", ".join(f"{p}->{'-' if q is None else f'{q:.4g}'}" for p, q in levels.items())
+
+
 def _print_summary(summary: dict, out: Path) -> None:
     print(f"calibrate: {summary['pooled']['n']} matched detections -> {out}")
     for name, e in [("pooled", summary["pooled"]), *summary["classes"].items()]:
         sc = ", ".join(f"{g} {v:.3g}" for g, v in e["scales"].items())
-        lv = ", ".join(f"{p}->{'-' if q is None else f'{q:.4g}'}"
-                       for p, q in e["levels"].items())
-        print(f"  {name:<10} n={e['n']:<5} ({e['source']}) scales: {sc}; levels: {lv}")
+        print(f"  {name:<10} n={e['n']:<5} ({e['source']}) scales: {sc}; "
+              f"levels: {_levels_text(e['levels'])}")
         for rng, lev in e.get("distance_levels", {}).items():
-            txt = lev if isinstance(lev, str) else ", ".join(
-                f"{p}->{'-' if q is None else f'{q:.4g}'}" for p, q in lev.items())
+            txt = lev if isinstance(lev, str) else _levels_text(lev)
             print(f"  {'':<10} {rng:<12} {txt}")
     for c, r in summary["rates"].items():
         mr = "-" if r["miss_rate"] is None else f"{100 * r['miss_rate']:.1f} %"

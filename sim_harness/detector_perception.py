@@ -112,22 +112,19 @@ class DetectorPerception:
                 self._looks[vid] = (g.random(N_SHAPE_PARAMS), float(_reflectance(g, ["Car"])[0]))
             shape[k], refl[k] = self._looks[vid]
         half = 0.5 * scene.lane_width
-        edges = np.r_[scene.lanes_y - half, scene.lanes_y[-1:] + half] - ey
+        edges = np.unique(np.round(np.r_[scene.lanes_y - half, scene.lanes_y[-1:] + half] - ey,
+                                   6))
         ground = Ground(z0=-SENSOR_HEIGHT, road_yaw=-eyaw,
                         road_offset=float(np.mean(scene.lanes_y) - ey),
                         road_half_width=float(half * scene.lanes_y.size + 0.5),
-                        marking_offsets=tuple(float(e) for e in np.unique(np.round(edges, 6))),
-                        marking_dashed=tuple(False for _ in np.unique(np.round(edges, 6))))
+                        marking_offsets=tuple(float(e) for e in edges),
+                        marking_dashed=(False,) * edges.size)
         return LidarScene(boxes=boxes, classes=np.array(["Car"] * n, dtype=object),
                           shape_params=shape, reflectance=refl, ground=ground)
 
     def detect(self, scene: Scene, rng: np.random.Generator) -> Detections:
         import torch
 
-        from detector.gridmap import build_gridmap
-        from detector.inference import run_inference
-        from detector.model.configs import MCMode
-        from detector.model.detector import GridGeometry
         from uncertain_objects import match_detections
 
         s, det, clock = self.settings, self.detector, time.perf_counter
@@ -135,17 +132,14 @@ class DetectorPerception:
         points, _ = self.lidar.scan(self._scene(scene, rng), rng)
         self.timings["scan"] += clock() - t
         t = clock()
-        grid = torch.from_numpy(np.ascontiguousarray(build_gridmap(points, self.spec)))[None]
+        grid = det.grid(points, self.spec)
         self.timings["gridmap"] += clock() - t
         t = clock()
-        geo = GridGeometry(float(self.spec.x_range[0]), float(self.spec.y_range[0]),
-                           float(self.spec.cell_size))
-        mode = det.config.default_mode if s.mode is None else MCMode.parse(s.mode)
         # MC dropout draws from torch's generator: seed it from the episode's stream so
         # a seed gives the same episode, without touching the caller's torch state
-        with torch.random.fork_rng(devices=[]), torch.no_grad():
+        with torch.random.fork_rng(devices=[]):
             torch.manual_seed(int(rng.integers(2**62)))
-            found = run_inference(det.model, grid, geo, int(s.passes), mode, det.settings)
+            found = det.detect_grid(grid, s.passes, s.mode, self.spec)
         found = found.select(np.flatnonzero(found.scores >= s.min_score))
         boxes = found.to_uncertain_boxes()
         if self.calibrate and len(boxes):

@@ -126,14 +126,16 @@ def markdown(summary: dict, timings: Sequence[dict] = ()) -> str:
             f"| {_f(s['mean_blocked_share'])} | {_f(s['mean_emergency_share'])} "
             f"| {_f(s['median_min_ttc_s'], 2)} | {faults} |")
     if timings:
-        from sim_harness.episode import STAGES
+        from sim_harness.sweep import KEY_COLUMNS, STAGES
 
-        keys = list(dict.fromkeys(k for t in timings for k in t))
-        tot = {k: sum(t.get(k, 0.0) for t in timings) for k in STAGES if k in keys}
+        sums: dict[str, float] = {}
+        for t in timings:
+            for k, v in t.items():
+                if k not in KEY_COLUMNS:
+                    sums[k] = sums.get(k, 0.0) + v
+        tot = {k: sums[k] for k in STAGES if k in sums}
         # detector perception's scan / grid map / detector are parts of "perceive"
-        parts = {k: sum(t.get(k, 0.0) for t in timings) for k in keys
-                 if k not in STAGES and k not in ("perception", "hull", "p",
-                                                  "miscalibration", "seed")}
+        parts = {k: v for k, v in sums.items() if k not in STAGES}
         whole = sum(tot.values()) or 1.0
         lines += ["", "Wall time by stage (all episodes): " + ", ".join(
             f"{k} {v:.1f} s ({100 * v / whole:.0f}%)" for k, v in tot.items())]

@@ -81,6 +81,15 @@ def read_journal(path: Path) -> dict[tuple[str, int], tuple[dict, dict]]:
     return done
 
 
+def _ends_mid_line(path: Path) -> bool:
+    """Whether a non-empty file's last byte is not a newline (an interrupted write)."""
+    if not path.is_file() or path.stat().st_size == 0:
+        return False
+    with path.open("rb") as fh:
+        fh.seek(-1, 2)
+        return fh.read(1) != b"\n"
+
+
 def run_sweep(settings: Sequence[SimConfig], seeds: Sequence[int], backend: str = "process",
               workers: int = 1, progress: bool = True, ray_address: str | None = None,
               journal: Path | None = None) -> tuple[list[dict], list[dict]]:
@@ -116,9 +125,9 @@ def run_sweep(settings: Sequence[SimConfig], seeds: Sequence[int], backend: str 
         results += list(stream)
     else:
         journal.parent.mkdir(parents=True, exist_ok=True)
-        torn = journal.is_file() and not journal.read_bytes().endswith(b"\n")
+        torn = _ends_mid_line(journal)
         with journal.open("a") as fh:
-            if torn and journal.stat().st_size:
+            if torn:
                 fh.write("\n")  # end a line cut short, so the next record stands alone
             for r in stream:
                 results.append(r)

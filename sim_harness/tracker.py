@@ -64,6 +64,12 @@ def kf_update(x: np.ndarray, P: np.ndarray, z: np.ndarray,
     return x_new, 0.5 * (P_new + P_new.transpose(0, 2, 1))
 
 
+def _positive_part(S: np.ndarray) -> np.ndarray:
+    """Symmetric matrices (N, k, k) with their negative eigenvalues set to zero."""
+    w, V = np.linalg.eigh(S)
+    return np.einsum("nij,nj,nkj->nik", V, np.maximum(w, 0.0), V)
+
+
 def measurement_floor(R: np.ndarray, min_std: float) -> np.ndarray:
     """Position noises R (N, 2, 2) raised to at least ``min_std**2`` times the identity.
 
@@ -73,10 +79,10 @@ def measurement_floor(R: np.ndarray, min_std: float) -> np.ndarray:
     """
     if min_std <= 0 or R.shape[0] == 0:
         return R
-    w, V = np.linalg.eigh(min_std ** 2 * np.eye(2)[None] - R)
-    if not np.any(w > 0):
+    gap = min_std ** 2 * np.eye(2)[None] - R
+    if not np.any(np.linalg.eigvalsh(gap) > 0):
         return R
-    return R + np.einsum("nij,nj,nkj->nik", V, np.maximum(w, 0.0), V)
+    return R + _positive_part(gap)
 
 
 def position_floor(P: np.ndarray, R: np.ndarray) -> np.ndarray:
@@ -88,10 +94,8 @@ def position_floor(P: np.ndarray, R: np.ndarray) -> np.ndarray:
     errors repeat from frame to frame, where averaging detections does not shrink the
     error the way the filter assumes.
     """
-    w, V = np.linalg.eigh(R - P[:, :2, :2])
-    pos = np.einsum("nij,nj,nkj->nik", V, np.maximum(w, 0.0), V)
     out = P.copy()
-    out[:, :2, :2] += pos
+    out[:, :2, :2] += _positive_part(R - P[:, :2, :2])
     return out
 
 
