@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 DEMO_OUT ?= demo_out
 
-.PHONY: install test demo bench lint clean
+.PHONY: install test demo bench lint docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -21,6 +21,7 @@ install: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/ruff check uncertain_objects detector sim_harness tests benchmarks
+	$(BIN)/lint-imports
 	$(BIN)/python -m pytest -q
 
 # Confidence hulls of example objects, one closed-loop episode as a GIF, and a small
@@ -39,6 +40,12 @@ bench: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check uncertain_objects detector sim_harness tests benchmarks
+	$(BIN)/lint-imports
+
+# The API reference, generated from the docstrings (numpydoc), next to docs/design.md.
+docs: $(STAMP)
+	$(BIN)/pdoc --docformat numpy --output-directory docs/api uncertain_objects detector sim_harness
+	@echo "API reference written to docs/api/index.html (design: docs/design.md)"
 
 clean:
 	rm -rf $(VENV) $(DEMO_OUT) .pytest_cache

@@ -59,6 +59,7 @@ def main() -> None:
     try:
         det = load_detector(args.model or "dropout_head", device="cpu")
         source = "trained weights"
+        spec = det.spec  # e.g. a fitted ground plane: its cost belongs to the grid build
     except (FileNotFoundError, ValueError):
         torch.manual_seed(0)
         det = Detector(TwoStageDetector("dropout_head", len(spec.channels)), spec, "cpu")

@@ -19,8 +19,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from catalogue import CATALOGUE  # noqa: E402
 
 from uncertain_objects import UncertainBoxes, confidence_hulls, sample_footprints  # noqa: E402
-from uncertain_objects.hull import _rings_to_hulls  # noqa: E402
+from uncertain_objects.hull import METHOD_OPTIONS, HullMethod  # noqa: E402
 from uncertain_objects.hull_joint import hull_directions, joint_support  # noqa: E402
+from uncertain_objects.hull_sampled import sample_count  # noqa: E402
+from uncertain_objects.hulls_batch import Hulls  # noqa: E402
 from uncertain_objects.support import polygon_from_support  # noqa: E402
 
 METHODS = ("paper", "joint", "sampled")
@@ -103,7 +105,7 @@ def per_direction_hulls(boxes: UncertainBoxes, p: float):
     psi = hull_directions(boxes.mean)
     verts = polygon_from_support(psi, joint_support(boxes.mean, boxes.cov,
                                                     np.full(len(boxes), p), psi))
-    return _rings_to_hulls(verts, p, "joint", [p] * len(boxes))
+    return Hulls.from_rings(verts, p, "joint", [p] * len(boxes), boxes)
 
 
 def speed_table() -> None:
@@ -111,27 +113,41 @@ def speed_table() -> None:
     boxes = random_boxes(1000)
     corr = correlated(boxes)
     few = boxes[:50]
-    fewer = boxes[:20]
+    det = boxes[:200]
     r = rates_alternating({
         "joint": lambda: confidence_hulls(boxes, 0.95),
         "joint_corr": lambda: confidence_hulls(corr, 0.95),
         "reference": lambda: per_direction_hulls(boxes, 0.95),
     }, 1000)
     joint, joint_corr = r["joint"], r["joint_corr"]
+    # sampled and joint on the same 200 detections, alternated
+    r200 = rates_alternating({
+        "sampled": lambda: confidence_hulls(det, 0.95, method="sampled"),
+        "sampled_4000": lambda: confidence_hulls(det, 0.95, method="sampled", n_samples=4000),
+        "joint": lambda: confidence_hulls(det, 0.95),
+    }, len(det), repeats=3)
     paper = rate(lambda: confidence_hulls(few, 0.95, method="paper"), len(few))
-    sampled = rate(lambda: confidence_hulls(fewer, 0.95, method="sampled"), len(fewer), 2)
-    print(f"{'method':44s} {'hulls/s':>12s}")
-    print(f"{'joint, 1000 objects, uncorrelated groups':44s} {joint:12.0f}")
-    print(f"{'joint, 1000 objects, x-log l correlated':44s} {joint_corr:12.0f}")
-    print(f"{'joint via per-direction support (reference)':44s} {r['reference']:12.0f}")
-    print(f"{'paper, 50 objects, n_samples=10000':44s} {paper:12.1f}")
-    print(f"{'sampled, 20 objects, n_samples=4000':44s} {sampled:12.1f}")
+    print(f"{'method':48s} {'hulls/s':>12s}")
+    print(f"{'joint, 1000 objects, uncorrelated groups':48s} {joint:12.0f}")
+    print(f"{'joint, 1000 objects, x-log l correlated':48s} {joint_corr:12.0f}")
+    print(f"{'joint via per-direction support (reference)':48s} {r['reference']:12.0f}")
+    print(f"{'paper, 50 objects, n_samples=10000':48s} {paper:12.1f}")
+    print(f"{'joint, 200 detections (with sampled, alternated)':48s} {r200['joint']:12.0f}")
+    n_default = sample_count(0.95, METHOD_OPTIONS[HullMethod.SAMPLED]["delta"])
+    print(f"{f'sampled, 200 detections, default n = {n_default}':48s} "
+          f"{r200['sampled']:12.1f}")
+    print(f"{'sampled, 200 detections, n_samples=4000':48s} {r200['sampled_4000']:12.1f}")
     print(f"joint / 20000 target: {joint / 20_000:.1f}x (uncorrelated), "
           f"{joint_corr / 20_000:.1f}x (correlated); / 100000 goal: {joint / 100_000:.2f}x")
     print(f"joint grid path / per-direction reference: {joint / r['reference']:.2f}x")
     print(f"joint / paper speed ratio: {joint / paper:.0f}x (uncorrelated), "
           f"{joint_corr / paper:.0f}x (correlated)")
-    print("targets: joint >= 20000 hulls/s (goal 100000), >= 50x paper; sampled >= 20 hulls/s")
+    print(f"sampled / 500 target: {r200['sampled'] / 500:.2f}x (goal 2000: "
+          f"{r200['sampled'] / 2000:.2f}x); joint / sampled on the same 200: "
+          f"{r200['joint'] / r200['sampled']:.0f}x; default n / n = 4000: "
+          f"{r200['sampled'] / r200['sampled_4000']:.2f}x")
+    print("targets: joint >= 20000 hulls/s (goal 100000), >= 50x paper; sampled >= 500 "
+          "hulls/s on 200 detections (goal 2000)")
 
 
 def main() -> None:

@@ -1,9 +1,10 @@
 """Planning-step collision checks and the tightness of the collision-probability bound.
 
 A planning step: 30 objects predicted over 25 time steps (joint 95% hulls of
-constant-velocity predictions), checked against 9 candidate ego trajectories. The same
-query runs through CollisionChecker (FCL broadphase), a per-pair shapely loop and
-shapely's STRtree; all three must agree. Figures are medians of repeated runs in one
+constant-velocity predictions, one ``Hulls`` batch per step), checked against 9
+candidate ego trajectories. The same query runs through CollisionChecker (its default,
+and each broadphase and narrowphase), a per-pair shapely loop and shapely's STRtree on
+the same polygons; all must agree. Figures are medians of repeated runs in one
 process and are printed as ratios.
 
 Then the bound: over the placements of tests/test_probability.py (true collision
@@ -116,24 +117,30 @@ def interleaved(methods: dict, repeat: int = 9) -> tuple[dict, dict]:
 def planning_table() -> None:
     hulls, egos, preds = scene()
     n_vertices = np.mean([len(h.vertices) for step in hulls for h in step])
-    checker = CollisionChecker(hulls)
-    fcl_checker = CollisionChecker(hulls, narrowphase="fcl")
+    checker = CollisionChecker(hulls, broadphase="fcl")
+    fcl_checker = CollisionChecker(hulls, narrowphase="fcl", broadphase="fcl")
     fcl_checker.query_trajectories(egos)
     methods = {
+        "CollisionChecker on Hulls (default: sat, auto broadphase)":
+            lambda: with_checker(hulls, egos, "sat", "auto"),
         "CollisionChecker (sat narrowphase, FCL tree): build + query":
-            lambda: with_checker(hulls, egos),
-        "  build only (hull proxies in the FCL tree)": lambda: CollisionChecker(hulls),
+            lambda: with_checker(hulls, egos, "sat", "fcl"),
+        "  build only (hull proxies in the FCL tree)":
+            lambda: CollisionChecker(hulls, broadphase="fcl"),
         "  query again (same checker)": lambda: checker.query_trajectories(egos).by_step,
         "CollisionChecker (fcl narrowphase, FCL tree): build + query":
-            lambda: with_checker(hulls, egos, "fcl"),
+            lambda: with_checker(hulls, egos, "fcl", "fcl"),
         "  query again (prisms cached)": lambda: fcl_checker.query_trajectories(egos).by_step,
         "CollisionChecker (sat narrowphase, numpy broadphase)":
             lambda: with_checker(hulls, egos, "sat", "numpy"),
+        "CollisionChecker on a list of Hull per step (no Hulls batch)":
+            lambda: with_checker([list(h) for h in hulls], egos),
         "shapely per-pair loop": lambda: with_shapely_loop(hulls, egos),
         "shapely STRtree per step": lambda: with_strtree(hulls, egos),
     }
     times, results = interleaved(methods, repeat=ROUNDS)
-    ref_checker = results["CollisionChecker (sat narrowphase, FCL tree): build + query"]
+    default = "CollisionChecker on Hulls (default: sat, auto broadphase)"
+    ref_checker = results[default]
     for name, res in results.items():
         if isinstance(res, np.ndarray) and not np.array_equal(ref_checker, res):
             raise SystemExit(f"{name} disagrees")
@@ -144,15 +151,16 @@ def planning_table() -> None:
           f"{n_vertices:.0f} vertices on average) vs {egos.shape[0]} ego trajectories; "
           f"{pairs} broadphase candidate pairs; {int(ref_checker.sum())} of "
           f"{ref_checker.size} (trajectory, step) pairs blocked")
-    t_ref = times["CollisionChecker (sat narrowphase, FCL tree): build + query"]
+    t_ref = times[default]
     t_tree = times["shapely STRtree per step"]
     t_loop = times["shapely per-pair loop"]
-    print(f"{f'method (median of {ROUNDS} interleaved rounds)':62s} {'ms':>8s} {'x default':>10s} "
+    print(f"{f'method (median of {ROUNDS} interleaved rounds)':64s} {'ms':>8s} {'x default':>10s} "
           f"{'x STRtree':>10s}")
     for name, t in times.items():
-        print(f"{name:62s} {t * 1e3:8.2f} {t / t_ref:10.2f} {t / t_tree:10.2f}")
-    print(f"default CollisionChecker (build + query) is {t_tree / t_ref:.2f}x as fast as "
-          f"STRtree and {t_loop / t_ref:.2f}x as fast as the per-pair loop")
+        print(f"{name:64s} {t * 1e3:8.2f} {t / t_ref:10.2f} {t / t_tree:10.2f}")
+    print(f"default CollisionChecker on a Hulls batch (build + query) takes "
+          f"{t_ref / t_tree:.2f} of STRtree's time ({t_tree / t_ref:.2f}x as fast) and is "
+          f"{t_loop / t_ref:.2f}x as fast as the per-pair loop")
     for i in (int(np.argmin(ref_checker.sum(axis=1))), int(np.argmax(ref_checker.sum(axis=1)))):
         t_risk, risk = timed(risk_bound, egos[i], preds, repeat=3)
         print(f"risk_bound of trajectory {i} ({int(ref_checker[i].sum())} blocked steps; "

@@ -19,10 +19,15 @@ from detector.inference import Detections, InferenceSettings, run_inference
 from detector.model.configs import REGISTRY, MCMode, get_config
 from detector.model.detector import GridGeometry, TwoStageDetector
 
-__all__ = ["load_detector", "Detector", "DEFAULT_MODEL", "WEIGHTS_DIR", "resolve_device",
-           "check_points"]
+__all__ = ["load_detector", "Detector", "DEFAULT_MODEL", "DEPLOY_SCORE", "WEIGHTS_DIR",
+           "resolve_device", "check_points"]
 
 DEFAULT_MODEL = "l1_dropout"
+# Score from which a detection is handed to a planner (``detect`` itself keeps every
+# detection from ``InferenceSettings.score_threshold`` up, for AP and calibration).
+# The closed-loop harness's ``--min-score`` default, and the level at which confident
+# false positives on real scans are counted (``benchmarks/real_false_positives.py``).
+DEPLOY_SCORE = 0.5
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 
 
@@ -33,7 +38,8 @@ def resolve_device(device: str = "auto") -> torch.device:
     if device == "auto":
         device = "cuda" if torch.cuda.is_available() else "cpu"
     if device == "cuda" and not torch.cuda.is_available():
-        raise ValueError("device 'cuda' asked for, but torch sees no CUDA device")
+        raise ValueError("device 'cuda' asked for, but torch sees no CUDA device; use "
+                         "device 'cpu' or 'auto' (on the command line: --device cpu)")
     return torch.device(device)
 
 
@@ -95,7 +101,13 @@ class Detector:
         pts = check_points(points)
         if pts.shape[0] == 0:
             return Detections.empty()
-        return self.detect_grid(self._grid(pts, spec), T, mode, spec)
+        det = self.detect_grid(self._grid(pts, spec), T, mode, spec)
+        if self.settings.min_points > 0 and len(det):
+            from detector.evidence import nonground_point_counts
+
+            det = det.select(nonground_point_counts(pts, det.boxes, spec)
+                             >= self.settings.min_points)
+        return det
 
     def grid(self, points, spec=None) -> torch.Tensor:
         """The grid map (1, C, H, W) of one scan on ``spec`` (default: the training

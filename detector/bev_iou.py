@@ -18,6 +18,8 @@ import functools
 
 import numpy as np
 
+from uncertain_objects.boxes import box_corners
+
 __all__ = ["bev_corners", "bev_iou", "bev_iou_paired", "rotated_nms"]
 
 # Pairs clipped per batch: bounds the memory of the (pairs, slots, 2) work arrays.
@@ -56,25 +58,20 @@ def bev_corners(boxes) -> np.ndarray:
 
     Returns
     -------
-    (N, 4, 2) array of corner coordinates [m], front-left first, counter-clockwise.
+    (N, 4, 2) array of corner coordinates [m], counter-clockwise from the front-right
+    corner (:func:`uncertain_objects.boxes.box_corners`, the one vertex order).
 
     Examples
     --------
     >>> bev_corners([[0.0, 0.0, 2.0, 1.0, 0.0]])[0].tolist()
-    [[1.0, 0.5], [-1.0, 0.5], [-1.0, -0.5], [1.0, -0.5]]
+    [[1.0, -0.5], [1.0, 0.5], [-1.0, 0.5], [-1.0, -0.5]]
     """
     b = _check_boxes("boxes", boxes)
     return _corners(b)
 
 
 def _corners(b: np.ndarray) -> np.ndarray:
-    c, s = np.cos(b[:, 4]), np.sin(b[:, 4])
-    hl, hw = 0.5 * b[:, 2], 0.5 * b[:, 3]
-    lx = np.stack([hl, -hl, -hl, hl], axis=1)
-    ly = np.stack([hw, hw, -hw, -hw], axis=1)
-    x = b[:, 0:1] + c[:, None] * lx - s[:, None] * ly
-    y = b[:, 1:2] + s[:, None] * lx + c[:, None] * ly
-    return np.stack([x, y], axis=2)
+    return box_corners(b[:, 0], b[:, 1], b[:, 4], b[:, 2], b[:, 3])
 
 
 @functools.cache

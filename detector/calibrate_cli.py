@@ -24,29 +24,34 @@ from pathlib import Path
 import numpy as np
 
 from uncertain_objects.cli import Command, CommandError
+from uncertain_objects.cli_errors import atomic_write_text, input_dir, int_at_least, output_file
 
 __all__ = ["COMMAND", "collect_matches", "training_data_of", "check_not_training_split"]
 
 
 def _add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--data", required=True, help="KITTI-layout root")
+    p.add_argument("--data", required=True, type=input_dir, help="KITTI-layout root")
     p.add_argument("--split", default="val", help="image set (default val); never the "
                    "detector's training data")
     p.add_argument("--model", default=None,
                    help="configuration name (bundled weights) or checkpoint path; default "
                         "the bundled l1_dropout")
-    p.add_argument("--out", required=True, help="calibration JSON to write")
-    p.add_argument("--T", type=int, default=15, help="MC passes")
-    p.add_argument("--frames", type=int, default=0, help="first N frames only (0 = all)")
-    p.add_argument("--min-samples", type=int, default=50,
+    p.add_argument("--out", required=True, type=output_file,
+                   help="calibration JSON file to write")
+    p.add_argument("--T", type=int_at_least(1), default=15, help="MC passes")
+    p.add_argument("--frames", type=int_at_least(0), default=0,
+                   help="first N frames only (0 = all)")
+    p.add_argument("--min-samples", type=int_at_least(1), default=50,
                    help="smallest class given its own fit (others use the pooled fit)")
     p.add_argument("--distance-bins", default="20,40",
                    help="inner edges [m] of the distance bins that get their own conformal "
                         "level (default 20,40; 'none' for one level per class)")
-    p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
-    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0 = default)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto",
+                   help="torch device; auto takes cuda when torch sees one")
+    p.add_argument("--threads", type=int_at_least(0), default=0,
+                   help="torch CPU threads (0 = torch's default)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the MC dropout passes")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def training_data_of(checkpoint: dict) -> tuple[str, str] | None:
@@ -108,7 +113,7 @@ def collect_matches(det, ds, T: int = 15, frames: int = 0, progress: bool = True
     spec = getattr(det, "spec", None)
     matched, corners = [], []
     counts = {c: {"gt": 0, "det": 0, "matched": 0} for c in CLASSES}
-    for i in tqdm(range(n), desc="calibrate", disable=not progress):
+    for i in tqdm(range(n), desc="calibrate", unit="frame", disable=not progress):
         frame = ds[i]
         torch.manual_seed(seed + i)
         boxes = det.detect(frame.points, T=T)
@@ -201,19 +206,21 @@ def _run(args: argparse.Namespace) -> int:
     from detector.api import load_detector
     from detector.checkpoint import read_checkpoint
     from detector.dataset import KittiDataset
+    from detector.frame_checks import check_frames
     from detector.report.cli import weights_path
 
     if args.threads:
         torch.set_num_threads(args.threads)
     model = args.model or "l1_dropout"
     wpath = weights_path(model)
+    bins = parse_bins(args.distance_bins)
+    check_frames(KittiDataset(args.data, args.split), args.frames, labels=True)
     det = load_detector(model, device=args.device)
     recorded = check_not_training_split(read_checkpoint(wpath), args.data, args.split)
     if not recorded and args.split == "train":
         logging.getLogger(__name__).warning(
             "the checkpoint does not record its training data; make sure split 'train' "
             "of %s is not what it was trained on", args.data)
-    bins = parse_bins(args.distance_bins)
     ds = KittiDataset(args.data, args.split)
     data = collect_matches(det, ds, T=args.T, frames=args.frames,
                            progress=not args.no_progress, seed=args.seed)
@@ -223,12 +230,15 @@ def _run(args: argparse.Namespace) -> int:
                          "model": str(model), "weights": str(wpath), "frames": data["frames"],
                          "T": int(args.T), "counts": data["counts"]}
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(doc))
+    atomic_write_text(out, json.dumps(doc))
     _print_summary(summary, out)
     return 0
 
 
 COMMAND = Command(name="calibrate", help="fit variance scales and conformal levels on a "
                   "held-out split; write the calibration JSON", add_arguments=_add_arguments,
-                  run=_run, extra="detector")
+                  run=_run, extra="detector",
+                  examples=("uncertain-objects calibrate --data data/synth_val --split val "
+                            "--model l1_dropout --out calib.json",
+                            "uncertain-objects calibrate --data KITTI --split val --model "
+                            "runs/l1_dropout/best.pt --distance-bins none --out calib.json"))

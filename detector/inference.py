@@ -18,6 +18,14 @@ outputs decode affinely (``y = A t + b``), so covariances decode as ``A S A^T``.
 parameter vector is ``[x, y, log l, log w, sin 2phi, cos 2phi]`` (sensor frame, [m]),
 canonical ``l >= w``; passes are aligned to their cluster's seed before moments so that
 an axis swap between passes cannot inflate the heading variance.
+
+Classes (``InferenceSettings.per_class``, the default): every RoI gives one candidate
+per class, scored by the head's probability of that class and boxed by that class's
+regression (with per-class regression); NMS runs per class with per-class IoU
+thresholds and MC passes are matched only within a class. A pedestrian-sized proposal
+on a cyclist thus still gives a cyclist, and a car never suppresses the pedestrian
+beside it (``docs/design.md``, post-processing). ``per_class=False`` is the first
+post-processing: the most probable class per RoI, class-agnostic NMS.
 """
 
 from __future__ import annotations
@@ -34,6 +42,8 @@ from detector.model.configs import MCMode
 from detector.model.detector import GridGeometry, TwoStageDetector
 from detector.model.dropout import set_mc_dropout
 from detector.model.head import HeadOutput
+from uncertain_objects.boxes import canonical_swap
+from uncertain_objects.metrics import entropy  # one implementation, re-exported
 
 __all__ = ["Detections", "InferenceSettings", "predictive_moments", "swap_axes",
            "canonicalize", "align_to", "entropy", "params_to_boxes_np", "run_inference",
@@ -56,6 +66,17 @@ class InferenceSettings:
     for the Aleatoric Cls. configurations; max_detections : per frame;
     mc_prune_score : in ``batched_head`` and ``anchorwise``, proposals whose foreground
     score in a pass without head dropout is below this skip the T passes (0: none skip).
+    per_class : one candidate per class per RoI, per-class NMS at ``class_nms_iou``
+        (car, pedestrian, cyclist) and passes matched per class (see the module
+        docstring); False: the most probable class per RoI and NMS at ``nms_iou``.
+    class_ratio : with ``per_class``, a RoI's candidate of a class whose probability is
+        below this share of the RoI's most probable object class's scores 0 (0: every
+        class competes; 1: only the most probable, as without ``per_class``).
+    cross_class_iou : with ``per_class``, candidates of different classes suppress
+        each other (the lower score goes) above this IoU (1: never).
+    min_points : fewest returns more than 0.2 m above the ground a detection's
+        footprint must hold (:mod:`detector.evidence`); applied where the scan is at
+        hand (:meth:`detector.api.Detector.detect_detections`), 0 keeps all.
     """
 
     score_threshold: float = 0.05
@@ -65,6 +86,16 @@ class InferenceSettings:
     cls_samples: int = 16
     max_detections: int = 100
     mc_prune_score: float = 0.02
+    per_class: bool = True
+    class_nms_iou: tuple[float, float, float] = (0.2, 0.2, 0.2)
+    min_points: int = 5
+    class_ratio: float = 0.0
+    cross_class_iou: float = 1.0
+
+    def __post_init__(self):
+        if len(self.class_nms_iou) != len(CLASSES):
+            raise ValueError(f"class_nms_iou needs one IoU per class {CLASSES}, got "
+                             f"{self.class_nms_iou!r}")
 
 
 @dataclass
@@ -126,12 +157,6 @@ class Detections:
 
 
 # -- pure numpy pieces ------------------------------------------------------------------
-def entropy(probs: np.ndarray) -> np.ndarray:
-    """Shannon entropy [nat] over the last axis: ``-sum p log p`` (0 log 0 = 0)."""
-    p = np.asarray(probs, dtype=np.float64)
-    return -np.sum(np.where(p > 0, p * np.log(np.where(p > 0, p, 1.0)), 0.0), axis=-1)
-
-
 def predictive_moments(samples: np.ndarray, aleatoric: np.ndarray | None = None
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Eq. 4 with full covariances.
@@ -171,13 +196,9 @@ def swap_axes(y: np.ndarray) -> np.ndarray:
 
 
 def canonicalize(mean: np.ndarray, *covs: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Swap axes where ``log l < log w`` in ``mean`` (N, 6), covariances (N, 6, 6) alike."""
-    flip = mean[:, 2] < mean[:, 3]
-    out_m = np.where(flip[:, None], mean @ _SWAP.T, mean)
-    out = [out_m]
-    for c in covs:
-        out.append(np.where(flip[:, None, None], _SWAP @ c @ _SWAP.T, c))
-    return tuple(out)
+    """Swap axes where ``log l < log w`` in ``mean`` (N, 6), covariances (N, 6, 6) alike
+    (:func:`uncertain_objects.boxes.canonical_swap`, the one implementation)."""
+    return (canonical_swap(mean)[1], *(canonical_swap(mean, c)[2] for c in covs))
 
 
 def align_to(samples: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -198,14 +219,26 @@ def params_to_boxes_np(y: np.ndarray) -> np.ndarray:
                      0.5 * np.arctan2(y[:, 4], y[:, 5])], 1)
 
 
-def _scores_labels(probs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    return probs[..., :3].max(-1), probs[..., :3].argmax(-1)
+def _scores_labels(probs: np.ndarray, cls: np.ndarray | None = None, ratio: float = 0.0
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Scores and labels of candidates with class probabilities (..., R, 4): the most
+    probable object class, or the fixed classes ``cls`` (R,) with their probability,
+    zero where it is below ``ratio`` times the candidate's most probable object class's
+    (``InferenceSettings.class_ratio``)."""
+    if cls is None:
+        return probs[..., :3].max(-1), probs[..., :3].argmax(-1)
+    idx = np.broadcast_to(np.asarray(cls), probs.shape[:-1])
+    score = np.take_along_axis(probs, idx[..., None], -1)[..., 0]
+    if ratio > 0:
+        score = np.where(score >= ratio * probs[..., :3].max(-1), score, 0.0)
+    return score, idx
 
 
-def match_passes(boxes: list[np.ndarray], scores: list[np.ndarray], iou_threshold: float
-                 ) -> list[np.ndarray]:
+def match_passes(boxes: list[np.ndarray], scores: list[np.ndarray], iou_threshold: float,
+                 labels: list[np.ndarray] | None = None) -> list[np.ndarray]:
     """Cluster detections of T passes: greedy by score, each cluster takes at most one
-    detection per pass (its best IoU >= threshold with the seed).
+    detection per pass (its best IoU >= threshold with the seed), of the seed's class
+    when ``labels`` are given.
 
     Returns a list of clusters, each an (n, 2) int array of (pass, index) pairs with
     the seed first.
@@ -218,6 +251,8 @@ def match_passes(boxes: list[np.ndarray], scores: list[np.ndarray], iou_threshol
         return []
     allb = np.concatenate(boxes, 0)
     alls = np.concatenate(scores, 0)
+    alll = (np.zeros(len(allb), np.int64) if labels is None
+            else np.concatenate(labels).astype(np.int64))
     # rotated IoU is computed lazily, seed by seed, for free boxes of other passes whose
     # circumscribed circles meet the seed's
     rad = 0.5 * np.hypot(allb[:, 2], allb[:, 3])
@@ -228,7 +263,8 @@ def match_passes(boxes: list[np.ndarray], scores: list[np.ndarray], iou_threshol
             continue
         free[seed] = False
         d2 = (allb[:, 0] - allb[seed, 0]) ** 2 + (allb[:, 1] - allb[seed, 1]) ** 2
-        cand = np.where(free & (owner != owner[seed]) & (d2 < (rad + rad[seed]) ** 2))[0]
+        cand = np.where(free & (owner != owner[seed]) & (alll == alll[seed])
+                        & (d2 < (rad + rad[seed]) ** 2))[0]
         members = [seed]
         if cand.size:
             iou = bev_iou_paired(np.repeat(allb[seed:seed + 1], cand.size, 0), allb[cand])
@@ -248,11 +284,17 @@ def match_passes(boxes: list[np.ndarray], scores: list[np.ndarray], iou_threshol
 class _Passes:
     """Per-RoI outputs of T passes over (shared or per-pass) proposals, numpy float64.
 
-    y : (T, R, 6) decoded; ale : (T, R, 6, 6); probs : (T, R, 4)."""
+    y : (T, R, 6) decoded; ale : (T, R, 6, 6); probs : (T, R, 4); cls : (R,) the fixed
+    class of each candidate (one per class per RoI), or None (the most probable)."""
 
     y: np.ndarray
     ale: np.ndarray
     probs: np.ndarray
+    cls: np.ndarray | None = None
+
+    def pass_(self, t: int) -> _Passes:
+        """Pass t alone (T = 1)."""
+        return _Passes(self.y[t:t + 1], self.ale[t:t + 1], self.probs[t:t + 1], self.cls)
 
 
 def _class_probs(out: HeadOutput, samples: int) -> torch.Tensor:
@@ -264,8 +306,29 @@ def _class_probs(out: HeadOutput, samples: int) -> torch.Tensor:
     return torch.softmax(out.cls_logits[None] + std[None] * eps, -1).mean(0)
 
 
-def _decode_passes(out: HeadOutput, rois: torch.Tensor, samples: int) -> _Passes:
-    """Decode head outputs (T, R, .) relative to rois (R, 5)."""
+def _decode_passes(out: HeadOutput, rois: torch.Tensor, samples: int,
+                   per_class: bool = False) -> _Passes:
+    """Decode head outputs (T, R, .) relative to rois (R, 5); with ``per_class``, into
+    3 R candidates (RoI r, class c at row 3 r + c)."""
+    probs = _class_probs(out, samples)
+    if per_class:
+        k = len(CLASSES)
+        t_, r_ = probs.shape[:2]
+
+        def rows(v):
+            if v is None:
+                return None
+            if not out.per_class:
+                v = v.unsqueeze(-2).expand(*v.shape[:-1], k, 6)
+            return v.reshape(t_, r_ * k, 6)
+        out = HeadOutput(out.cls_logits, rows(out.reg), rows(out.reg_logvar), out.cls_logvar)
+        rois = rois.repeat_interleave(k, 0)
+        probs = probs.repeat_interleave(k, 1)
+    elif out.per_class:  # each pass regresses its most probable class's box
+        idx = probs[..., :3].argmax(-1)[..., None, None].expand(*probs.shape[:-1], 1, 6)
+        out = HeadOutput(out.cls_logits, out.reg.gather(-2, idx)[..., 0, :],
+                         None if out.reg_logvar is None
+                         else out.reg_logvar.gather(-2, idx)[..., 0, :], out.cls_logvar)
     y = decode(out.reg, rois).double().cpu().numpy()
     if out.reg_logvar is None:
         ale = np.zeros(y.shape + (6,))
@@ -273,16 +336,37 @@ def _decode_passes(out: HeadOutput, rois: torch.Tensor, samples: int) -> _Passes
         a = decode_jacobian(rois).double().cpu().numpy()  # (R, 6, 6)
         var = torch.exp(out.reg_logvar.clamp(-10, 10)).double().cpu().numpy()  # (T, R, 6)
         ale = np.einsum("rij,trj,rkj->trik", a, var, a)
-    return _Passes(y, ale, _class_probs(out, samples).double().cpu().numpy())
+    cls = np.tile(np.arange(len(CLASSES)), rois.shape[0] // len(CLASSES)) if per_class else None
+    return _Passes(y, ale, probs.double().cpu().numpy(), cls)
 
 
-def _nms(y: np.ndarray, scores: np.ndarray, st: InferenceSettings) -> np.ndarray:
+def _class_nms(boxes: np.ndarray, scores: np.ndarray, cls: np.ndarray | None,
+               st: InferenceSettings) -> np.ndarray:
+    """Rotated NMS of boxes (K, 5): per class at ``class_nms_iou`` when ``cls`` (K,) is
+    given, else class-agnostic at ``nms_iou``; kept indices by descending score."""
     from detector.bev_iou import rotated_nms
 
+    if cls is None:
+        return rotated_nms(boxes, scores, st.nms_iou)
+    kept = []
+    for c, iou in enumerate(st.class_nms_iou):
+        idx = np.where(cls == c)[0]
+        if idx.size:
+            kept.append(idx[rotated_nms(boxes[idx], scores[idx], iou)])
+    kept = np.concatenate(kept) if kept else np.zeros(0, np.int64)
+    kept = kept[np.argsort(-scores[kept], kind="stable")]
+    if st.cross_class_iou < 1.0 and kept.size > 1:  # then across classes, more loosely
+        kept = kept[rotated_nms(boxes[kept], scores[kept], st.cross_class_iou)]
+    return kept
+
+
+def _nms(y: np.ndarray, scores: np.ndarray, st: InferenceSettings,
+         cls: np.ndarray | None = None) -> np.ndarray:
     keep = np.where(scores >= st.score_threshold)[0]
     if keep.size == 0:
         return keep
-    k = rotated_nms(params_to_boxes_np(y[keep]), scores[keep], st.nms_iou)
+    k = _class_nms(params_to_boxes_np(y[keep]), scores[keep],
+                   None if cls is None else cls[keep], st)
     return keep[k][: st.max_detections]
 
 
@@ -290,19 +374,17 @@ def _anchorwise(p: _Passes, st: InferenceSettings) -> Detections:
     mean, epi, ale = predictive_moments(p.y, p.ale)
     mean, epi, ale = canonicalize(mean, epi, ale)
     probs = p.probs.mean(0)
-    scores, labels = _scores_labels(probs)
-    keep = _nms(mean, scores, st)
+    scores, labels = _scores_labels(probs, p.cls, st.class_ratio)
+    keep = _nms(mean, scores, st, p.cls)
     return Detections(mean, epi, ale, scores, labels, probs).select(keep)
 
 
 def _joint_rotated_nms(passes: list[_Passes], st: InferenceSettings) -> list[np.ndarray]:
     """Rotated NMS of every pass in one call: each pass is shifted far along x, so boxes
     of different passes never overlap and only pairs within a pass are clipped."""
-    from detector.bev_iou import rotated_nms
-
     cand = []
     for t, p in enumerate(passes):  # each p has T=1
-        scores, _ = _scores_labels(p.probs[0])
+        scores, _ = _scores_labels(p.probs[0], p.cls, st.class_ratio)
         idx = np.where(scores >= st.score_threshold)[0]
         cand.append((t, idx, scores[idx]))
     boxes = np.concatenate([params_to_boxes_np(passes[t].y[0][idx])
@@ -310,7 +392,9 @@ def _joint_rotated_nms(passes: list[_Passes], st: InferenceSettings) -> list[np.
     allscores = np.concatenate([sc for _, _, sc in cand])
     owner = np.concatenate([np.full(len(idx), t) for t, idx, _ in cand]).astype(int)
     local = np.concatenate([idx for _, idx, _ in cand]).astype(int)
-    kept = rotated_nms(boxes, allscores, st.nms_iou) if len(boxes) else np.zeros(0, int)
+    cls = (None if passes[0].cls is None
+           else np.concatenate([passes[t].cls[idx] for t, idx, _ in cand]))
+    kept = _class_nms(boxes, allscores, cls, st) if len(boxes) else np.zeros(0, int)
     return [local[kept[owner[kept] == t]] for t in range(len(passes))]
 
 
@@ -319,12 +403,20 @@ def _shared_overlap(p: _Passes, st: InferenceSettings) -> np.ndarray:
     over shared proposals (a box moves by centimetres between dropout passes)."""
     from detector.bev_iou import bev_iou
 
-    live = np.where(p.probs[..., :3].max(-1).max(0) >= st.score_threshold)[0]
+    live_score = _scores_labels(p.probs, p.cls, st.class_ratio)[0].max(0)
+    live = np.where(live_score >= st.score_threshold)[0]
     over = np.zeros((p.y.shape[1],) * 2, bool)
     if live.size:
         mean = canonicalize(p.y[:, live].mean(0))[0]
         b = params_to_boxes_np(mean)
-        over[np.ix_(live, live)] = bev_iou(b, b) > st.nms_iou
+        iou = bev_iou(b, b)
+        if p.cls is None:
+            over[np.ix_(live, live)] = iou > st.nms_iou
+        else:
+            c = p.cls[live]
+            thr = np.asarray(st.class_nms_iou)[c]
+            over[np.ix_(live, live)] = (((iou > thr[:, None]) & (c[:, None] == c[None, :]))
+                                        | (iou > st.cross_class_iou))
     return over
 
 
@@ -346,15 +438,16 @@ def _postprocess_passes(passes: list[_Passes], st: InferenceSettings,
     a shared overlap graph for passes over the same proposals (else rotated NMS per
     pass)."""
     t_count = len(passes)
+    fixed = passes[0].cls  # None for every pass, or a class per candidate of each
     if overlap is not None:
         kept_per_pass = []
         for p in passes:
-            scores, _ = _scores_labels(p.probs[0])
+            scores, _ = _scores_labels(p.probs[0], p.cls, st.class_ratio)
             idx = np.where(scores >= st.score_threshold)[0]
             kept_per_pass.append(_greedy_nms(scores, idx, overlap))
     else:
         kept_per_pass = _joint_rotated_nms(passes, st)
-    per_y, per_ale, per_probs, per_boxes, per_scores = [], [], [], [], []
+    per_y, per_ale, per_probs, per_boxes, per_scores, per_cls = [], [], [], [], [], []
     for t, p in enumerate(passes):
         keep = kept_per_pass[t][: st.max_detections]
         y, ale = canonicalize(p.y[0][keep], p.ale[0][keep])
@@ -363,8 +456,11 @@ def _postprocess_passes(passes: list[_Passes], st: InferenceSettings,
         per_ale.append(ale)
         per_probs.append(probs)
         per_boxes.append(params_to_boxes_np(y))
-        per_scores.append(_scores_labels(probs)[0])
-    clusters = match_passes(per_boxes, per_scores, st.match_iou)
+        cls = None if fixed is None else p.cls[keep]
+        per_scores.append(_scores_labels(probs, cls, st.class_ratio)[0])
+        per_cls.append(cls)
+    clusters = match_passes(per_boxes, per_scores, st.match_iou,
+                            None if fixed is None else per_cls)
     need = max(1, math.ceil(st.min_pass_fraction * t_count))
     out = []
     bg = np.array([0.0, 0.0, 0.0, 1.0])
@@ -377,14 +473,17 @@ def _postprocess_passes(passes: list[_Passes], st: InferenceSettings,
         ales = np.where(flip[:, None, None], _SWAP @ ales @ _SWAP.T, ales)
         mean, epi, ale = predictive_moments(ys[:, None], ales[:, None])
         probs = (np.sum([per_probs[t][i] for t, i in c], 0) + (t_count - len(c)) * bg) / t_count
-        out.append((mean[0], epi[0], ale[0], probs))
+        label = -1 if fixed is None else per_cls[c[0, 0]][c[0, 1]]
+        out.append((mean[0], epi[0], ale[0], probs, label))
     if not out:
         return Detections.empty()
     mean = np.stack([o[0] for o in out])
     epi, ale = np.stack([o[1] for o in out]), np.stack([o[2] for o in out])
     mean, epi, ale = canonicalize(mean, epi, ale)
     probs = np.stack([o[3] for o in out])
-    scores, labels = _scores_labels(probs)
+    scores, labels = _scores_labels(probs, None if fixed is None
+                                    else np.array([o[4] for o in out], np.int64),
+                                    st.class_ratio)
     det = Detections(mean, epi, ale, scores, labels, probs)
     keep = np.where(scores >= st.score_threshold)[0]
     return det.select(keep[np.argsort(-scores[keep], kind="stable")][: st.max_detections])
@@ -414,7 +513,8 @@ def run_inference(model: TwoStageDetector, grid: torch.Tensor, geo: GridGeometry
             passes = []
             for _ in range(T):
                 props, out = model(grid, geo)
-                passes.append(_decode_passes(_unsqueeze(out), props[0], st.cls_samples))
+                passes.append(_decode_passes(_unsqueeze(out), props[0], st.cls_samples,
+                                             st.per_class))
             if not stochastic and mode is not MCMode.FULL_PASSES:
                 return _anchorwise(passes[0], st)
             return _postprocess_passes(passes, st)
@@ -426,7 +526,8 @@ def run_inference(model: TwoStageDetector, grid: torch.Tensor, geo: GridGeometry
 def _unsqueeze(out: HeadOutput) -> HeadOutput:
     def f(x):
         return None if x is None else x[None]
-    return HeadOutput(f(out.cls_logits), f(out.reg), f(out.reg_logvar), f(out.cls_logvar))
+    return HeadOutput(f(out.cls_logits), f(out.reg), f(out.reg_logvar), f(out.cls_logvar),
+                      out.per_class)
 
 
 def _batched(model: TwoStageDetector, grid: torch.Tensor, geo: GridGeometry, T: int,
@@ -439,12 +540,13 @@ def _batched(model: TwoStageDetector, grid: torch.Tensor, geo: GridGeometry, T: 
         props = [p[0] for p in model.propose(rpn, anchors, model.num_rois, model.pre_nms)]
         passes = []
         for t in range(T):
-            out = model.head(model.pool_rois(feats, [props[t]], geo))
-            passes.append(_decode_passes(_unsqueeze(out), props[t], st.cls_samples))
+            out = model.head(model.pool_rois(feats, [props[t]], geo, grid))
+            passes.append(_decode_passes(_unsqueeze(out), props[t], st.cls_samples,
+                                         st.per_class))
         return _postprocess_passes(passes, st)
     rpn = model.rpn(feats)
     rois = model.propose(rpn, anchors, model.num_rois, model.pre_nms)[0][0]
-    pooled = model.pool_rois(feats, [rois], geo)
+    pooled = model.pool_rois(feats, [rois], geo, grid)
     if st.mc_prune_score > 0 and rois.shape[0]:
         # proposals that a pass without dropout scores as clear background skip the
         # T passes: their MC mean score would not reach the score threshold
@@ -455,12 +557,10 @@ def _batched(model: TwoStageDetector, grid: torch.Tensor, geo: GridGeometry, T: 
         rois, pooled = rois[keep], pooled[keep]
     r = pooled.shape[0]
     if "roi_conv" in sites:
-        flat = model.head.features(pooled.repeat(T, 1, 1, 1)).view(T, r, -1)
+        flat = model.head.features(pooled.repeat(T, 1)).view(T, r, -1)
     else:
         flat = model.head.features(pooled)[None].expand(T, -1, -1)
-    p = _decode_passes(model.head.fully_connected(flat), rois, st.cls_samples)
+    p = _decode_passes(model.head.fully_connected(flat), rois, st.cls_samples, st.per_class)
     if mode is MCMode.ANCHORWISE:
         return _anchorwise(p, st)
-    return _postprocess_passes([_Passes(p.y[t:t + 1], p.ale[t:t + 1], p.probs[t:t + 1])
-                                for t in range(T)], st,
-                               _shared_overlap(p, st))
+    return _postprocess_passes([p.pass_(t) for t in range(T)], st, _shared_overlap(p, st))

@@ -47,7 +47,8 @@ from detector.kitti_calib import Calib, read_calib, write_calib
 from detector.kitti_labels import Object3D, format_label_line, read_labels, write_labels
 
 __all__ = [
-    "Calib", "Object3D", "read_velodyne", "write_velodyne", "read_labels", "write_labels",
+    "Calib", "Object3D", "read_velodyne", "check_velodyne_size", "write_velodyne",
+    "read_labels", "write_labels",
     "format_label_line", "read_calib", "write_calib", "read_imageset", "write_imageset",
     "frame_path", "objects_to_velo_boxes", "velo_boxes_to_objects", "velo_boxes_to_params",
     "params_to_velo_boxes", "box_corners_bev", "box_corners_3d", "points_in_boxes",
@@ -73,17 +74,39 @@ def read_velodyne(path) -> np.ndarray:
     """Read a velodyne scan: (N, 4) float32 ``[x, y, z, reflectance]``, velodyne frame
     [m], reflectance in [0, 1].
 
+    Every command reads scans through here, so all treat a bad scan alike: an error.
+
     Raises
     ------
     ValueError
-        naming the file when its size is not a multiple of 16 bytes (4 float32 a point).
+        naming the file when its size is not a multiple of 16 bytes (4 float32 a point),
+        when it is empty (a lidar scan always holds points: an empty file is a failed
+        write), or when a point holds NaN or inf (a corrupt file; KITTI scans never do).
     """
+    path = Path(path)
+    check_velodyne_size(path)
+    pts = np.fromfile(path, dtype="<f4").reshape(-1, 4)
+    bad = ~np.isfinite(pts).all(axis=1)
+    if bad.any():
+        raise ValueError(f"{path}: {int(bad.sum())} of {len(pts)} points hold NaN or inf "
+                         f"(first at point {int(np.argmax(bad))}); the scan is corrupt, "
+                         f"regenerate or remove the frame")
+    return pts
+
+
+def check_velodyne_size(path) -> int:
+    """The number of points of a velodyne file, from its size alone (a cheap check of
+    every frame before a long run); ValueError naming the file when it is empty or not
+    a multiple of 16 bytes."""
     path = Path(path)
     size = path.stat().st_size
     if size % 16:
         raise ValueError(f"{path}: velodyne file of {size} bytes is not a multiple of 16 "
                          f"(4 float32 per point); truncated or not a KITTI scan")
-    return np.fromfile(path, dtype="<f4").reshape(-1, 4)
+    if size == 0:
+        raise ValueError(f"{path}: empty velodyne file (0 points); a scan always holds "
+                         f"points, so the file is a failed write: regenerate or remove it")
+    return size // 16
 
 
 def write_velodyne(path, points) -> None:

@@ -14,6 +14,8 @@ import numpy as np
 
 from detector.kitti_calib import Calib
 from detector.kitti_labels import Object3D
+from uncertain_objects.angles import wrap_angle  # the one convention, (-pi, pi]
+from uncertain_objects.boxes import box_corners  # the one vertex order
 
 __all__ = [
     "wrap_angle", "objects_to_velo_boxes", "velo_boxes_to_objects", "velo_boxes_to_params",
@@ -28,12 +30,6 @@ _CORNER_SIGNS = np.array([[1, -1, -1], [1, 1, -1], [-1, 1, -1], [-1, -1, -1],
 _EDGES = np.array([[0, 1], [1, 2], [2, 3], [3, 0], [4, 5], [5, 6], [6, 7], [7, 4],
                    [0, 4], [1, 5], [2, 6], [3, 7]])
 _NEAR = 0.1  # near plane for 2-D boxes of objects crossing the image plane [m]
-
-
-def wrap_angle(a) -> np.ndarray:
-    """Angles [rad] wrapped to (-pi, pi]."""
-    a = np.asarray(a, dtype=np.float64)
-    return np.pi - np.mod(np.pi - a, 2 * np.pi)
 
 
 def _boxes(name: str, boxes, min_cols: int = 7) -> np.ndarray:
@@ -202,10 +198,7 @@ def box_corners_bev(boxes) -> np.ndarray:
         x, y, l, w, yaw = arr.T
     else:
         raise ValueError(f"boxes must have shape (N, 7) or (N, 5), got {arr.shape}")
-    sl = _CORNER_SIGNS[:4, 0][None] * l[:, None]
-    sw = _CORNER_SIGNS[:4, 1][None] * w[:, None]
-    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
-    return np.stack([x[:, None] + c * sl - s * sw, y[:, None] + s * sl + c * sw], axis=-1)
+    return box_corners(x, y, yaw, l, w)
 
 
 def points_in_boxes(points, boxes) -> np.ndarray:

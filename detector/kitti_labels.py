@@ -79,6 +79,10 @@ class Object3D:
             if not np.all(np.isfinite(getattr(self, name))):
                 raise ValueError(f"Object3D.{name} must be finite, got "
                                  f"{getattr(self, name).tolist()}")
+        # KITTI marks DontCare regions with sizes -1; a real object has a real size
+        if self.type != "DontCare" and not np.all(self.dimensions > 0):
+            raise ValueError(f"Object3D.dimensions (height, width, length) of a {self.type} "
+                             f"must be > 0 [m], got {self.dimensions.tolist()}")
 
     @property
     def height(self) -> float:
@@ -109,8 +113,9 @@ def read_labels(path) -> list[Object3D]:
     Raises
     ------
     ValueError
-        naming file and line for a line with the wrong number of fields or a
-        non-numeric value.
+        naming file and line for a line with the wrong number of fields, a
+        non-numeric or non-finite value, or an object (not DontCare) whose size is not
+        > 0.
     """
     path = Path(path)
     with open(path) as fh:

@@ -3,9 +3,11 @@ stopping, atomic checkpoints (GridSpec and configuration inside) and resume.
 
 Data: a KITTI-layout root (``ImageSets/train.txt``, ``ImageSets/val.txt``). Grid maps
 are built on the fly from the points after augmentation (a random rotation about the
-sensor's z axis and a random mirror y -> -y), then a random crop of the map is used
-(the network is fully convolutional; crops cut the cost per step). Classes: Car,
-Pedestrian, Cyclist; other labels are left out.
+sensor's z axis and a random mirror y -> -y; with the ``small_objects`` recipe also
+pasted pedestrians and cyclists and a global scaling, see :mod:`detector.recipe`),
+then a random crop of the map is used (the network is fully convolutional; crops cut
+the cost per step). Classes: Car, Pedestrian, Cyclist; other labels are left out
+(or, by the recipe, ignored).
 
 Outputs in ``OUT``: ``last.pt`` (every few minutes and at each validation, with the
 optimizer, schedule and RNG state for ``--resume``), ``best.pt`` (best validation
@@ -29,6 +31,7 @@ from detector.model.anchors import CLASSES
 from detector.model.configs import get_config
 from detector.model.detector import GridBatch, GridGeometry, TwoStageDetector
 from detector.model.objective import compute_losses
+from detector.recipe import get_recipe
 
 __all__ = ["TrainSettings", "train", "augment", "frame_targets", "validate"]
 
@@ -53,6 +56,8 @@ class TrainSettings:
         (the largest applies; rare classes are seen more often).
     focus, class_weights : share of crops centred near an object, and the weights by
         which that object is drawn (car, pedestrian, cyclist).
+    recipe : training recipe (:mod:`detector.recipe`): ``small_objects`` (default) or
+        ``first`` (the first bundled weights').
     """
 
     data: str
@@ -66,7 +71,7 @@ class TrainSettings:
     rotation: float = math.pi / 4
     flip: float = 0.5
     val_every: int = 500
-    val_frames: int = 100
+    val_frames: int = 300
     patience: int = 6
     checkpoint_every: float = 180.0
     max_minutes: float = 0.0
@@ -80,9 +85,11 @@ class TrainSettings:
     width: int = 64
     log_every: int = 20
     progress: bool = True
+    recipe: str = "small_objects"
 
     def __post_init__(self):
         get_config(self.config)
+        get_recipe(self.recipe)
         for name in ("epochs", "batch_size", "val_every", "log_every"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)!r}")
@@ -144,13 +151,44 @@ def _crop_origin(boxes: np.ndarray, labels: np.ndarray, spec, st: TrainSettings,
     return 8 * int(rng.integers(0, n_r + 1)), 8 * int(rng.integers(0, n_c + 1))
 
 
-def _sample(ds, index: int, spec, st: TrainSettings, rng: np.random.Generator):
+def _recipe_targets(frame, recipe, bank, rng: np.random.Generator):
+    """A frame's points and labels under a recipe: points (N, 4), boxes (G, 7), labels
+    (G,) with -1 for ignored labels (too few points, or an ignored type), after pasting
+    objects from ``bank`` (which first collects this frame's)."""
+    from detector.paste import box_point_counts, paste_objects
+
+    boxes7, types = frame.velo_boxes(types=CLASSES + tuple(recipe.ignore_types))
+    boxes7 = np.asarray(boxes7, dtype=np.float64).reshape(-1, 7)
+    labels = np.array([CLASSES.index(t) if t in CLASSES else -1 for t in types],
+                      dtype=np.int64)
+    pts = frame.points
+    if recipe.min_points or recipe.paste:
+        counts = box_point_counts(pts, boxes7)
+        if recipe.paste and bank is not None:
+            bank.add_frame(pts, boxes7, labels, counts)
+            n = len(boxes7)
+            pts, boxes7, labels = paste_objects(pts, boxes7, labels, bank,
+                                                int(rng.integers(0, recipe.paste + 1)), rng)
+            counts = np.concatenate([counts, np.full(len(boxes7) - n, bank.min_points)])
+        labels = np.where(counts < recipe.min_points, -1, labels)
+    return pts, boxes7, labels
+
+
+def _sample(ds, index: int, spec, st: TrainSettings, rng: np.random.Generator, bank=None):
     from detector.gridmap import build_gridmap
 
     frame = ds[index]
-    boxes, labels = frame_targets(frame)
-    pts, boxes = augment(frame.points, boxes, rng.uniform(-st.rotation, st.rotation),
+    recipe = get_recipe(st.recipe)
+    pts, boxes7, labels = _recipe_targets(frame, recipe, bank, rng)
+    boxes = boxes7[:, [0, 1, 3, 4, 6]]
+    pts, boxes = augment(pts, boxes, rng.uniform(-st.rotation, st.rotation),
                          bool(rng.random() < st.flip))
+    if recipe.scale:
+        f = rng.uniform(1 - recipe.scale, 1 + recipe.scale)
+        pts[:, :2] *= f
+        boxes[:, :4] *= f
+    ignored = boxes[labels < 0]
+    boxes, labels = boxes[labels >= 0], labels[labels >= 0]
     grid = build_gridmap(pts, spec)
     h, w = spec.shape
     r0 = c0 = 0
@@ -160,18 +198,21 @@ def _sample(ds, index: int, spec, st: TrainSettings, rng: np.random.Generator):
     hh, ww = grid.shape[1:]
     cell = spec.cell_size
     x0, y0 = spec.x_range[0] + r0 * cell, spec.y_range[0] + c0 * cell
+    shift = np.array([r0 * cell, c0 * cell, 0, 0, 0])
     keep = _in_window(boxes, x0, x0 + hh * cell, y0, y0 + ww * cell)
-    boxes = boxes[keep] - np.array([r0 * cell, c0 * cell, 0, 0, 0])
-    return grid, boxes, labels[keep]
+    # ignored labels just outside the crop still cover anchors at its edge
+    near = _in_window(ignored, x0 - 2, x0 + hh * cell + 2, y0 - 2, y0 + ww * cell + 2)
+    return grid, boxes[keep] - shift, labels[keep], ignored[near] - shift
 
 
-def _batch(ds, indices, spec, st: TrainSettings, rngs, device) -> GridBatch:
-    items = [_sample(ds, int(i), spec, st, r) for i, r in zip(indices, rngs)]
+def _batch(ds, indices, spec, st: TrainSettings, rngs, device, bank=None) -> GridBatch:
+    items = [_sample(ds, int(i), spec, st, r, bank) for i, r in zip(indices, rngs)]
     grid = torch.from_numpy(np.stack([it[0] for it in items])).to(device)
     boxes = [torch.as_tensor(it[1], dtype=torch.float32, device=device) for it in items]
     labels = [torch.as_tensor(it[2], dtype=torch.long, device=device) for it in items]
+    ignored = [torch.as_tensor(it[3], dtype=torch.float32, device=device) for it in items]
     return GridBatch(grid, boxes, labels,
-                     GridGeometry(spec.x_range[0], spec.y_range[0], spec.cell_size))
+                     GridGeometry(spec.x_range[0], spec.y_range[0], spec.cell_size), ignored)
 
 
 def validate(model: TwoStageDetector, ds, spec, frames: int = 0) -> dict:
@@ -200,12 +241,32 @@ def validate(model: TwoStageDetector, ds, spec, frames: int = 0) -> dict:
     return out
 
 
+def _embed(own: torch.Tensor, theirs: torch.Tensor) -> torch.Tensor | None:
+    """A checkpoint tensor fitted into a larger own one, where the recipe grew a layer:
+    an fc1 weight (out, D) gets zero columns for the new inputs (the fine branch), so
+    the network starts as the checkpoint's; a shared regression (6k, ...) is repeated
+    for each class. None where neither fits."""
+    if own.ndim != theirs.ndim:
+        return None
+    if own.ndim == 2 and own.shape[0] == theirs.shape[0] and own.shape[1] > theirs.shape[1]:
+        out = torch.zeros_like(own)
+        out[:, :theirs.shape[1]] = theirs
+        return out
+    if own.shape[1:] == theirs.shape[1:] and own.shape[0] % theirs.shape[0] == 0:
+        return theirs.repeat(own.shape[0] // theirs.shape[0], *([1] * (own.ndim - 1)))
+    return None
+
+
 def _load_init(model: TwoStageDetector, path) -> list[str]:
-    """Copy every tensor of a checkpoint whose name and shape fit; returns the names of
-    the model's tensors left at their initial values."""
+    """Copy every tensor of a checkpoint whose name and shape fit (or that
+    :func:`_embed` fits in); returns the names of the model's tensors left at their
+    initial values."""
     state = read_checkpoint(path)["model"]
     own = model.state_dict()
     fit = {k: v for k, v in state.items() if k in own and own[k].shape == v.shape}
+    for k, v in state.items():
+        if k in own and k not in fit and (e := _embed(own[k], v)) is not None:
+            fit[k] = e
     model.load_state_dict(fit, strict=False)
     return sorted(set(own) - set(fit))
 
@@ -271,17 +332,22 @@ def train(st: TrainSettings, resume: bool = False) -> dict:
     from detector.api import resolve_device
     from detector.dataset import KittiDataset
     from detector.gridmap import GridSpec
+    from detector.paste import ObjectBank
 
     torch.set_num_threads(max(1, int(st.threads)))
     device = resolve_device(st.device)
     out = Path(st.out)
     out.mkdir(parents=True, exist_ok=True)
-    spec = GridSpec()
+    recipe = get_recipe(st.recipe)
+    spec = GridSpec(ground=recipe.ground)
+    # filled as frames are read (empty again after a resume)
+    bank = ObjectBank() if recipe.paste else None
     train_ds = KittiDataset(st.data, "train")
     val_ds = KittiDataset(st.data, "val")
     if len(train_ds) == 0:
         raise ValueError(f"data: the train split of {st.data} is empty")
-    model = TwoStageDetector(st.config, len(spec.channels), width=st.width).to(device)
+    model = TwoStageDetector(st.config, len(spec.channels), width=st.width,
+                             **recipe.model_kwargs()).to(device)
     opt = torch.optim.Adam(model.parameters(), lr=st.lr)
     epoch_items = repeated_indices(train_ds, st.repeat)
     steps_per_epoch = math.ceil(len(epoch_items) / st.batch_size)
@@ -333,11 +399,12 @@ def train(st: TrainSettings, resume: bool = False) -> dict:
         idx = order[sel]
         rngs = [np.random.default_rng([st.seed, epoch, k])
                 for k in range(sel.start, sel.start + len(idx))]
-        batch = _batch(train_ds, idx, spec, st, rngs, device)
+        batch = _batch(train_ds, idx, spec, st, rngs, device, bank)
         lr = _lr_at(step, total, st, seconds())
         for g in opt.param_groups:
             g["lr"] = lr
-        terms = compute_losses(model, batch, generator=gen)
+        terms = compute_losses(model, batch, generator=gen, rule=recipe.rule,
+                               jitter=recipe.jitter)
         opt.zero_grad(set_to_none=True)
         terms.total.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)

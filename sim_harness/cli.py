@@ -3,17 +3,18 @@
 ``uncertain-objects sim --episodes N --perception noise --hull joint --p 0.95 --out DIR``
 runs one setting (plus the oracle and IDM peers); ``uncertain-objects sim sweep
 --hull median,paper,joint --p 0.5,0.9,0.95,0.99 --miscalibration 1,2 ...`` runs every
-combination on the same seeds. Both write ``episodes.csv``, ``summary.json``,
-``timings.csv``, ``report.md`` and ``pareto.png`` to ``--out``. This module imports
-only light modules at import time.
+combination on the same seeds, on every ``--scenario`` (default ``cruise``) and
+``--latency``. Both write ``episodes.csv``, ``events.csv``, ``summary.json``,
+``timings.csv``, ``report.md``, ``pareto.png`` and ``conflicts.png`` to ``--out``. This
+module imports only light modules at import time.
 """
 
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from uncertain_objects.cli import Command, CommandError
+from uncertain_objects.cli_errors import check_tcp_reachable, float_in, int_at_least, output_dir
 
 
 def _list(kind):
@@ -29,35 +30,61 @@ def _list(kind):
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("action", nargs="?", choices=("run", "sweep"), default="run",
                    help="run: one setting (default); sweep: every combination of the lists")
-    p.add_argument("--episodes", type=int, default=10, help="episodes per setting")
-    p.add_argument("--perception", default="noise", choices=("oracle", "noise", "detector"))
+    p.add_argument("--scenario", type=_list(str), default=["cruise"],
+                   help="cruise | dense | cut_in | braking_lead | aggressive (a list: every "
+                   "setting runs on each; the scene options below default to the "
+                   "scenario's own)")
+    p.add_argument("--episodes", type=int_at_least(1), default=10,
+                   help="episodes per setting (the peers run as many)")
+    p.add_argument("--perception", default="noise", choices=("oracle", "noise", "detector"),
+                   help="oracle: true boxes; noise: Gaussian noise, misses, false positives; "
+                   "detector: the bundled lidar detector on simulated scans")
     p.add_argument("--hull", type=_list(str), default=["joint"],
                    help="median | paper | joint | sampled | calibrated (sweep: a list)")
     p.add_argument("--p", type=_list(float), default=[0.95], help="hull level(s)")
     p.add_argument("--miscalibration", type=_list(float), default=[1.0],
                    help="real noise std over reported std (sweep: a list)")
-    p.add_argument("--seed", type=int, default=0, help="first episode seed")
-    p.add_argument("--out", type=Path, default=Path("sim_out"))
-    p.add_argument("--video", action="store_true", help="write a GIF of the first episode")
+    p.add_argument("--latency", type=_list(float), default=[0.0],
+                   help="age of every perception frame [s], in [0, 1) (e.g. 0.1-0.3; sweep: "
+                   "a list; the oracle and IDM peers have none)")
+    p.add_argument("--seed", type=int_at_least(0, 2**31 - 1), default=0,
+                   help="first episode seed; episodes use seed, seed+1, ...")
+    p.add_argument("--out", type=output_dir, default="sim_out",
+                   help="output folder (episodes.csv, events.csv, summary.json, report.md, "
+                   "pareto.png, conflicts.png, journal.jsonl)")
+    p.add_argument("--video", action="store_true",
+                   help="write OUT/episode.gif of the first episode, one frame per policy step")
+    p.add_argument("--fps", type=float_in(0.5, 100.0), default=None,
+                   help="frames per second of the GIF (default: the policy frequency, so "
+                   "the GIF plays in real time)")
     p.add_argument("--faults", action="store_true", help="inject perception/tracker faults")
-    p.add_argument("--backend", default="process", choices=("process", "ray"))
-    p.add_argument("--workers", type=int, default=1, help="processes (or local Ray CPUs)")
+    p.add_argument("--backend", default="process", choices=("process", "ray"),
+                   help="process: a local process pool; ray: one Ray task per episode")
+    p.add_argument("--workers", type=int_at_least(1), default=1,
+                   help="parallel processes (or local Ray CPUs)")
     p.add_argument("--ray-address", default=None, help="Ray cluster address (backend ray)")
     p.add_argument("--no-peers", action="store_true", help="skip the oracle and IDM peers")
     p.add_argument("--env-id", default="highway-fast-v0", choices=("highway-fast-v0",
-                                                                   "highway-v0"))
-    p.add_argument("--duration", type=float, default=30.0, help="episode length [s]")
-    p.add_argument("--vehicles", type=int, default=15)
-    p.add_argument("--lanes", type=int, default=3)
-    p.add_argument("--density", type=float, default=1.0)
-    p.add_argument("--policy-frequency", type=int, default=5, help="[Hz]")
+                                                                   "highway-v0"),
+                   help="highway-env environment")
+    p.add_argument("--duration", type=float_in(0.0, 3600.0, lo_open=True), default=30.0,
+                   help="episode length [s]")
+    p.add_argument("--vehicles", type=int_at_least(0), default=None,
+                   help="other vehicles on the road (default: the scenario's)")
+    p.add_argument("--lanes", type=int_at_least(1), default=None,
+                   help="lanes of the highway (default: the scenario's)")
+    p.add_argument("--density", type=float_in(0.0, 100.0, lo_open=True), default=None,
+                   help="highway-env's vehicle density factor (default: the scenario's)")
+    p.add_argument("--policy-frequency", type=int_at_least(1), default=5,
+                   help="planning steps per second [Hz]")
     p.add_argument("--vehicle-size", default=None, choices=("highway-env", "kitti"),
                    help="other vehicles' sizes: highway-env's 5 x 2 m, or KITTI car sizes "
                    "(default: kitti with detector perception, else highway-env)")
     p.add_argument("--detector-model", default=None,
                    help="detector perception: registry key or checkpoint (default: the "
                    "bundled default with its calibration)")
-    p.add_argument("--passes", type=int, default=15, help="detector perception: MC passes T")
+    p.add_argument("--passes", type=int_at_least(1), default=15,
+                   help="detector perception: MC passes T")
     p.add_argument("--min-score", type=float, default=0.5,
                    help="detector perception: detections below this score are dropped")
     p.add_argument("--lidar", default="default", choices=("default", "fast"),
@@ -69,22 +96,28 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="keep the episodes already in OUT/journal.jsonl and run only the "
                    "missing ones (without it the journal starts afresh)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--device", choices=("auto", "cpu"), default="cpu",
+                   help="detector perception runs on the CPU (its random streams are the "
+                   "CPU's, so episodes repeat exactly); there is no cuda option")
 
 
-def _base_config(args: argparse.Namespace):
+def _base_config(args: argparse.Namespace, scenario: str = "cruise"):
+    """The setting of one scenario: its own scene, with the options given overriding it."""
     from dataclasses import replace
 
     from sim_harness.config import DetectorSettings, EnvConfig, FaultConfig, default_config
+    from sim_harness.scenarios import get_scenario
 
     base = default_config()
     sim_f = max(args.policy_frequency, 5)
     sim_f += (-sim_f) % args.policy_frequency
     size = args.vehicle_size or ("kitti" if args.perception == "detector" else "highway-env")
     try:
-        env = EnvConfig(env_id=args.env_id, lanes=args.lanes, vehicles=args.vehicles,
-                        density=args.density, duration=args.duration,
-                        policy_frequency=args.policy_frequency, simulation_frequency=sim_f,
-                        vehicle_size=size)
+        own = get_scenario(scenario).env
+        given = {k: getattr(args, k) for k in ("lanes", "vehicles", "density", "duration")}
+        env = EnvConfig(env_id=args.env_id, policy_frequency=args.policy_frequency,
+                        simulation_frequency=sim_f, vehicle_size=size,
+                        **{k: getattr(own, k) if v is None else v for k, v in given.items()})
         detector = DetectorSettings(model=args.detector_model, passes=args.passes,
                                     min_score=args.min_score, lidar=args.lidar)
     except ValueError as exc:
@@ -92,23 +125,36 @@ def _base_config(args: argparse.Namespace):
     faults = FaultConfig.standard() if args.faults else FaultConfig()
     planner = replace(base.planner, risk_top_k=args.risk_top_k)
     return replace(base, env=env, faults=faults, perception=args.perception, planner=planner,
-                   detector=detector)
+                   detector=detector, scenario=scenario)
 
 
 def run(args: argparse.Namespace) -> int:
-    from sim_harness.hulls import HullUnavailable, check_hull_method
-    from sim_harness.perception import PerceptionUnavailable, make_perception
+    from sim_harness.episode import check_hull_method
+    from sim_harness.errors import HullUnavailable, PerceptionUnavailable
+    from sim_harness.perception import make_perception
     from sim_harness.sweep import build_settings, run_sweep, write_outputs
 
     if args.action == "run" and (len(args.hull) != 1 or len(args.p) != 1
-                                 or len(args.miscalibration) != 1):
-        raise CommandError("sim runs one setting: give one --hull, --p and --miscalibration "
-                           "(or use 'sim sweep')")
+                                 or len(args.miscalibration) != 1 or len(args.latency) != 1):
+        raise CommandError("sim runs one setting: give one --hull, --p, --miscalibration and "
+                           "--latency (or use 'sim sweep')")
+    if not args.latency or any(not 0.0 <= x < 1.0 for x in args.latency):
+        raise CommandError(f"--latency must lie in [0, 1) s, got {args.latency}")
     if args.episodes < 1:
         raise CommandError(f"--episodes must be >= 1, got {args.episodes}")
-    base = _base_config(args)
-    settings = build_settings(base, args.hull, args.p, args.miscalibration,
-                              peers=not args.no_peers)
+    if args.seed + args.episodes > 2**31:
+        raise CommandError(f"--seed {args.seed} with --episodes {args.episodes} passes the "
+                           f"largest seed {2**31 - 1}; use a smaller --seed")
+    if args.backend == "ray" and args.ray_address and args.ray_address != "auto":
+        check_tcp_reachable(args.ray_address, "--ray-address")
+    if not args.scenario or len(set(args.scenario)) != len(args.scenario):
+        raise CommandError(f"--scenario must name distinct scenarios, got {args.scenario}")
+    bases = [_base_config(args, name) for name in args.scenario]
+    base = bases[0]
+    settings = [s for b in bases for s in build_settings(b, args.hull, args.p,
+                                                         args.miscalibration,
+                                                         peers=not args.no_peers,
+                                                         latencies=args.latency)]
     try:
         for s in settings:
             check_hull_method(s.planner.hull, s.perception)
@@ -119,23 +165,36 @@ def run(args: argparse.Namespace) -> int:
     journal = args.out / "journal.jsonl"
     if not args.resume:
         journal.unlink(missing_ok=True)
+    events: list[dict] = []
     rows, timings = run_sweep(settings, seeds, backend=args.backend, workers=args.workers,
                               progress=not args.no_progress, ray_address=args.ray_address,
-                              journal=journal)
-    summary = write_outputs(args.out, rows, timings)
+                              journal=journal, events=events)
+    summary = write_outputs(args.out, rows, timings, events=events)
     if args.video:
         from sim_harness.video import write_video
 
-        path = write_video(settings[0], seeds[0], args.out / "episode.gif")
+        fps = args.fps if args.fps is not None else float(args.policy_frequency)
+        path = write_video(settings[0], seeds[0], args.out / "episode.gif", fps=fps)
         print(f"video: {path}")
     for s in summary["settings"]:
         prog = s["progress_vs_oracle"]
-        prog_txt = "-" if prog is None else f"{prog:.3f}"
+        prog_txt = "not measured (no oracle peer)" if prog is None else f"{prog:.3f}"
         print(f"{s['setting']:<40} collisions {s['collisions']}/{s['episodes']}  "
               f"progress vs oracle {prog_txt}")
-    print(f"wrote {args.out}/episodes.csv, summary.json, report.md, pareto.png")
+    plot = ", pareto.png" if (args.out / "pareto.png").is_file() else ""
+    print(f"wrote {args.out}/episodes.csv, summary.json, report.md{plot}")
     return 0
 
 
-COMMAND = Command(name="sim", help="closed-loop highway-env episodes and sweeps",
-                  add_arguments=add_arguments, run=run, extra="sim")
+COMMAND = Command(
+    name="sim", help="closed-loop highway-env episodes and sweeps",
+    add_arguments=add_arguments, run=run, extra="sim",
+    examples=("uncertain-objects sim --perception noise --hull joint --p 0.95 --episodes 20 "
+              "--out out/joint --video",
+              "uncertain-objects sim sweep --hull median,joint,calibrated --p 0.9,0.95 "
+              "--miscalibration 1,2 --episodes 200 --workers 2 --out out/sweep",
+              "uncertain-objects sim sweep --scenario cut_in,braking_lead --hull median,joint "
+              "--miscalibration 2 --latency 0,0.2 --episodes 50 --out out/hazards",
+              "uncertain-objects sim sweep ... --out out/sweep --resume   # after Ctrl-C"),
+    on_interrupt="rerun with --resume to run only the missing episodes (the finished ones "
+                 "are in OUT/journal.jsonl)")

@@ -9,13 +9,19 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, replace
 
+from uncertain_objects import HullMethod
+
 ENV_IDS = ("highway-fast-v0", "highway-v0")
 PERCEPTION_MODES = ("oracle", "noise", "detector")
 VEHICLE_SIZES = ("highway-env", "kitti")
 #: KITTI car sizes (length, width) [m]: mean, std, lower and upper clip, as in the
 #: synthetic data the detector trained on (detector.synth.layout).
 KITTI_CAR_SIZE = ((3.88, 1.63), (0.43, 0.10), (2.8, 1.35), (5.2, 2.0))
-HULL_METHODS = ("median", "paper", "joint", "sampled", "calibrated")
+#: The hull methods: the library's, one name meaning one construction everywhere.
+HULL_METHODS = tuple(m.value for m in HullMethod)
+#: The scenarios' names, the keys of :data:`sim_harness.scenarios.SCENARIOS` (named here
+#: because the scenarios' configs import this module).
+SCENARIO_NAMES = ("cruise", "dense", "cut_in", "braking_lead", "aggressive")
 
 
 def _choice(name: str, value: str, choices: tuple[str, ...]) -> str:
@@ -192,7 +198,7 @@ class PlannerConfig:
         ``risk_weight`` times the bound).
     n_directions : support directions of joint and sampled hulls.
     mc_samples : Monte Carlo samples per hull of the sampled and paper methods (the
-        library defaults, 4000 and 10000, cost too much per planning step; fewer
+        library defaults, 1062 at p = 0.95 and 10000, cost too much per planning step; fewer
         samples make sampled hulls larger, never less covering, at the same delta).
     """
 
@@ -301,6 +307,11 @@ class SimConfig:
     ----------
     perception : ``oracle | noise | detector``.
     policy : ``planner`` (ours) or ``idm`` (highway-env's own IDM/MOBIL ego).
+    scenario : the scenario whose event script the episode runs
+        (:func:`sim_harness.scenarios.get_scenario`; ``cruise``, the default, scripts
+        nothing). ``env`` is the scene it runs on: the CLI fills it from the
+        scenario's own ``env`` (docs/design.md, "scenarios").
+    latency_s : age of every perception frame [s] (:mod:`sim_harness.latency`; 0: none).
     label : the value written to the ``hull`` column (the hull method, ``oracle``
         or ``idm``).
     """
@@ -314,10 +325,15 @@ class SimConfig:
     perception: str = "noise"
     policy: str = "planner"
     label: str = ""
+    scenario: str = "cruise"
+    latency_s: float = 0.0
 
     def __post_init__(self) -> None:
         _choice("perception", self.perception, PERCEPTION_MODES)
         _choice("policy", self.policy, ("planner", "idm"))
+        _choice("scenario", self.scenario, SCENARIO_NAMES)
+        if not (0.0 <= self.latency_s < 1.0):
+            raise ValueError(f"latency_s must lie in [0, 1) s, got {self.latency_s!r}")
 
     @property
     def hull_label(self) -> str:
@@ -335,11 +351,12 @@ def default_config() -> SimConfig:
 def oracle_peer(cfg: SimConfig) -> SimConfig:
     """Our planner on oracle perception (true boxes, zero variance): the ``oracle`` row."""
     return replace(cfg, perception="oracle", planner=replace(cfg.planner, hull="median"),
-                   noise=replace(cfg.noise, miscalibration=1.0), label="oracle")
+                   noise=replace(cfg.noise, miscalibration=1.0), label="oracle",
+                   latency_s=0.0)
 
 
 def idm_peer(cfg: SimConfig) -> SimConfig:
     """highway-env's own IDM/MOBIL ego: the ``idm`` row."""
     return replace(cfg, perception="oracle", policy="idm",
                    planner=replace(cfg.planner, hull="median"),
-                   noise=replace(cfg.noise, miscalibration=1.0), label="idm")
+                   noise=replace(cfg.noise, miscalibration=1.0), label="idm", latency_s=0.0)

@@ -2,7 +2,7 @@
 
 The ego is a highway-env ``Vehicle`` driven by ContinuousAction: a kinematic bicycle
 integrated with explicit Euler at the simulation frequency, the action held over a
-policy step. :func:`bicycle_step` repeats that integration (DESIGN.md frame; the
+policy step. :func:`bicycle_step` repeats that integration (road frame of docs/design.md; the
 equations are unchanged by the reflection), and :func:`rollout` runs the feedback law
 :func:`track_control` through it for a batch of references. Since the ego's dynamics
 are deterministic, the controls of a rollout, sent to highway-env, reproduce the rolled

@@ -6,12 +6,13 @@ road 1.73 m below the sensor, with its lane lines), the data pipeline's
 :class:`~detector.synth.LidarSimulator` casts the training sensor's rays, the grid map
 is built on the 360-degree spec (:meth:`detector.gridmap.GridSpec.surround` with the
 detector's own layer settings), and the detector's uncertain boxes are turned into the
-road frame. Each detection is matched to a true vehicle by the project's matching rule
-(:func:`uncertain_objects.match_detections`) for the metrics only.
+road frame (``frame="road"``, the sensor origin at the ego). Each detection is matched
+to a true vehicle by the project's matching rule
+(:func:`uncertain_objects.match_detections`) for the metrics only (``ids``).
 
-With the ``calibrated`` hull the detector's calibrator scales each box's covariance by
-its class's variance scales before the tracker sees it, and the planner uses joint
-hulls at the calibrated level (:func:`calibrated_level`).
+With the ``calibrated`` hull the planner's hulls use the detector's calibrator
+(:func:`detector_calibrator`): its variance scales and its level per class and
+distance bin.
 
 Needs the ``detector`` extra (torch); nothing here is imported by the other modes.
 """
@@ -25,7 +26,8 @@ import numpy as np
 
 from sim_harness.config import DetectorSettings, SimConfig
 from sim_harness.env_adapter import Scene
-from sim_harness.perception import Detections, PerceptionUnavailable
+from sim_harness.errors import PerceptionUnavailable
+from uncertain_objects import UncertainBoxes, match_detections, wrap_angle
 
 SENSOR_HEIGHT = 1.73  # sensor above the road [m], as in the training data
 VEHICLE_HEIGHT = 1.5  # highway-env has no heights [m]
@@ -46,14 +48,15 @@ def _load(model: str | None, threads: int):
     return load_detector(model, device="cpu")
 
 
-def calibrated_level(settings: DetectorSettings, p: float) -> float:
-    """The joint-hull level the detector's calibrator gives cars for nominal p."""
+def detector_calibrator(settings: DetectorSettings):
+    """The detector's :class:`uncertain_objects.Calibrator` (PerceptionUnavailable when
+    its weights ship without one)."""
     det = _load(settings.model, settings.threads)
     if det.calibrator is None:
         raise PerceptionUnavailable(
             f"hull 'calibrated' needs a calibration file next to the weights of "
             f"{settings.model or 'the bundled default'!r} (uncertain-objects calibrate)")
-    return float(det.calibrator.level(p, "Car"))
+    return det.calibrator
 
 
 class DetectorPerception:
@@ -61,8 +64,7 @@ class DetectorPerception:
 
     Parameters
     ----------
-    cfg : the setting; ``cfg.detector`` holds the detector settings and
-        ``cfg.planner.hull == 'calibrated'`` switches on the variance scales.
+    cfg : the setting; ``cfg.detector`` holds the detector settings.
 
     Attributes
     ----------
@@ -76,9 +78,8 @@ class DetectorPerception:
         s = cfg.detector
         self.settings = s
         self.detector = _load(s.model, s.threads)
-        self.calibrate = cfg.planner.hull == "calibrated"
-        if self.calibrate and self.detector.calibrator is None:
-            calibrated_level(s, cfg.planner.p)  # raises with the reason
+        if cfg.planner.hull == "calibrated":
+            detector_calibrator(s)  # raises with the reason when there is none
         r = float(s.half_extent)
         self.spec = GridSpec.from_dict({**self.detector.spec.to_dict(),
                                         "x_range": (-r, r), "y_range": (-r, r)})
@@ -92,7 +93,7 @@ class DetectorPerception:
         """The synthetic-lidar scene of the vehicles, in the ego's sensor frame."""
         from detector.synth import Ground
         from detector.synth import Scene as LidarScene
-        from detector.synth.scenes import N_SHAPE_PARAMS, _reflectance
+        from detector.synth.scenes import N_SHAPE_PARAMS, reflectance
 
         if self._look_seed is None:
             self._look_seed = int(rng.integers(2**62))
@@ -100,7 +101,7 @@ class DetectorPerception:
         c, s = np.cos(eyaw), np.sin(eyaw)
         dx, dy = scene.xy[:, 0] - ex, scene.xy[:, 1] - ey
         x, y = c * dx + s * dy, -s * dx + c * dy
-        yaw = np.mod(scene.yaw - eyaw + np.pi, 2 * np.pi) - np.pi
+        yaw = wrap_angle(scene.yaw - eyaw)
         n = len(scene)
         boxes = np.c_[x, y, np.full(n, -SENSOR_HEIGHT + VEHICLE_HEIGHT / 2), scene.length,
                       scene.width, np.full(n, VEHICLE_HEIGHT), yaw]
@@ -109,7 +110,7 @@ class DetectorPerception:
         for k, vid in enumerate(scene.ids.tolist()):
             if vid not in self._looks:
                 g = np.random.default_rng([self._look_seed, int(vid)])
-                self._looks[vid] = (g.random(N_SHAPE_PARAMS), float(_reflectance(g, ["Car"])[0]))
+                self._looks[vid] = (g.random(N_SHAPE_PARAMS), float(reflectance(g, ["Car"])[0]))
             shape[k], refl[k] = self._looks[vid]
         half = 0.5 * scene.lane_width
         edges = np.unique(np.round(np.r_[scene.lanes_y - half, scene.lanes_y[-1:] + half] - ey,
@@ -122,10 +123,8 @@ class DetectorPerception:
         return LidarScene(boxes=boxes, classes=np.array(["Car"] * n, dtype=object),
                           shape_params=shape, reflectance=refl, ground=ground)
 
-    def detect(self, scene: Scene, rng: np.random.Generator) -> Detections:
+    def detect(self, scene: Scene, rng: np.random.Generator) -> UncertainBoxes:
         import torch
-
-        from uncertain_objects import match_detections
 
         s, det, clock = self.settings, self.detector, time.perf_counter
         t = clock()
@@ -142,18 +141,15 @@ class DetectorPerception:
             found = det.detect_grid(grid, s.passes, s.mode, self.spec)
         found = found.select(np.flatnonzero(found.scores >= s.min_score))
         boxes = found.to_uncertain_boxes()
-        if self.calibrate and len(boxes):
-            boxes = det.calibrator.apply(boxes)
         self.timings["detector"] += clock() - t
-        if not len(boxes):
-            return Detections.empty()
-        road = boxes.transform((float(scene.ego[0]), float(scene.ego[1]), float(scene.ego[2])))
+        road = boxes.transform((float(scene.ego[0]), float(scene.ego[1]), float(scene.ego[2])),
+                               frame="road")
         truth = np.full(len(road), -1, dtype=np.int64)
-        if len(scene):
+        if len(scene) and len(road):
             m = match_detections(road.mean[:, :2], list(road.labels), road.scores, scene.xy,
                                  ["Car"] * len(scene))
             truth[m.pairs[:, 0]] = scene.ids[m.pairs[:, 1]]
-        return Detections(np.asarray(road.mean), np.asarray(road.cov), truth)
+        return road.replace_arrays(ids=truth)
 
 
-__all__ = ["DETECTOR_STAGES", "DetectorPerception", "calibrated_level"]
+__all__ = ["DETECTOR_STAGES", "DetectorPerception", "detector_calibrator"]

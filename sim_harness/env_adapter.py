@@ -1,7 +1,7 @@
-"""The one module that touches highway-env; everything past it speaks DESIGN.md's frame.
+"""The one module that touches highway-env; past it all is in the road frame (docs/design.md).
 
 highway-env's road frame has x along the road, y pointing right and headings turning
-clockwise. The harness uses the road frame with DESIGN.md's orientation instead: x
+clockwise. The harness uses the road frame of docs/design.md (y left) instead: x
 along the road, y to the left, counter-clockwise yaw. The two differ by the reflection
 ``S = diag(1, -1)``: y, the heading, the lateral velocity, the steering angle and
 ``sin 2phi`` change sign, and a covariance ``C`` over an affected pair becomes
@@ -30,7 +30,7 @@ SPEED_RANGE = (0.0, 40.0)  # the ego never reverses [m/s]
 
 def reflect(mean: np.ndarray, cov: np.ndarray | None = None,
             signs: np.ndarray = PARAM_SIGNS) -> tuple[np.ndarray, np.ndarray | None]:
-    """Apply the reflection between highway-env's frame and DESIGN.md's frame.
+    """Apply the reflection between highway-env's frame and the road frame of docs/design.md.
 
     The map is its own inverse, so the same call converts either way.
 
@@ -56,7 +56,7 @@ def reflect(mean: np.ndarray, cov: np.ndarray | None = None,
 
 @dataclass(frozen=True)
 class Scene:
-    """Ground truth at one policy step, road frame with DESIGN.md's orientation.
+    """Ground truth at one policy step, road frame of docs/design.md (y left).
 
     Attributes
     ----------
@@ -97,7 +97,7 @@ class Scene:
 
 
 class HighwayAdapter:
-    """A highway-env episode seen and driven in DESIGN.md's frame.
+    """A highway-env episode seen and driven in the road frame of docs/design.md.
 
     Parameters
     ----------
@@ -105,6 +105,9 @@ class HighwayAdapter:
     ego : ``"planner"`` drives the ego through ContinuousAction (acceleration [m/s^2],
         steering [rad]); ``"idm"`` hands it to highway-env's IDM/MOBIL model.
     render : keep highway-env able to render RGB frames.
+    observe : let highway-env compute its own observation every step (False, the
+        default: nothing reads it, so :meth:`reset` replaces it by a constant array of
+        the observation space's shape; the dynamics do not depend on it).
 
     Examples
     --------
@@ -113,7 +116,7 @@ class HighwayAdapter:
     >>> scene = adapter.step(np.array([0.0, 0.0]))  # doctest: +SKIP
     """
 
-    def __init__(self, cfg: EnvConfig, ego: str = "planner") -> None:
+    def __init__(self, cfg: EnvConfig, ego: str = "planner", observe: bool = False) -> None:
         import gymnasium as gym
         import highway_env  # noqa: F401  (registers the highway-env ids)
 
@@ -121,6 +124,7 @@ class HighwayAdapter:
             raise ValueError(f"ego must be 'planner' or 'idm', got {ego!r}")
         self.cfg = cfg
         self.ego_mode = ego
+        self.observe = observe
         config = {
             # The harness reads the scene directly; keep highway-env's own observation cheap.
             "observation": {"type": "Kinematics", "vehicles_count": 1, "features": ["x"],
@@ -150,6 +154,8 @@ class HighwayAdapter:
     def reset(self, seed: int) -> Scene:
         """Start an episode; the same seed gives the same traffic."""
         self.env.reset(seed=int(seed))
+        if not self.observe:
+            self._skip_observation()
         self._ids = {}
         self.terminated = self.truncated = False
         if self.ego_mode == "idm":
@@ -164,6 +170,14 @@ class HighwayAdapter:
         if self.cfg.vehicle_size == "kitti":
             self._kitti_sizes(np.random.default_rng([int(seed), 5]))
         return self.scene()
+
+    def _skip_observation(self) -> None:
+        """Replace highway-env's per-step observation (made again at every reset) by a
+        constant array: the harness reads the scene directly (:meth:`scene`)."""
+        obs_type = self.env.unwrapped.observation_type
+        space = obs_type.space()
+        shape, dtype = space.shape, space.dtype
+        obs_type.observe = lambda: np.zeros(shape, dtype=dtype)  # a new array each step
 
     def _kitti_sizes(self, rng: np.random.Generator) -> None:
         """Give every other vehicle a KITTI car's length and width (clipped normals)."""
@@ -182,7 +196,7 @@ class HighwayAdapter:
 
         Parameters
         ----------
-        action : (2,) [acceleration [m/s^2], steering [rad]] in DESIGN.md's frame
+        action : (2,) [acceleration [m/s^2], steering [rad]] in the road frame of docs/design.md
             (positive steering turns left); ignored for the IDM ego.
         """
         if self.ego_mode == "idm":
@@ -203,7 +217,7 @@ class HighwayAdapter:
         return bool(self.terminated or self.truncated)
 
     def scene(self) -> Scene:
-        """The current ground truth, converted to DESIGN.md's frame."""
+        """The current ground truth, converted to the road frame of docs/design.md."""
         ego = self.vehicle
         others = [v for v in self.road.vehicles if v is not ego]
         ids = np.array([self._id(v) for v in others], dtype=np.int64)

@@ -16,7 +16,8 @@ import numpy as np
 
 from sim_harness.config import FaultConfig
 from sim_harness.env_adapter import Scene
-from sim_harness.perception import Detections, Perception
+from sim_harness.perception import Perception
+from uncertain_objects import UncertainBoxes
 
 log = logging.getLogger("sim_harness.faults")
 
@@ -25,6 +26,18 @@ FAULT_KINDS = ("empty", "nan", "exception", "tracker_reset")
 
 class InjectedFault(RuntimeError):
     """The exception a faulty perception frame raises."""
+
+
+class NonFiniteFrame(RuntimeError):
+    """A frame in which some detections came out non-finite (NaN or inf).
+
+    ``UncertainBoxes`` cannot hold them, so a perception stage reports the frame this
+    way: ``boxes`` are the finite detections, ``dropped`` the number left out.
+    """
+
+    def __init__(self, boxes: UncertainBoxes, dropped: int) -> None:
+        super().__init__(f"{dropped} non-finite detection(s)")
+        self.boxes, self.dropped = boxes, int(dropped)
 
 
 @dataclass
@@ -44,8 +57,9 @@ class FaultCounts:
 class FaultInjector:
     """A perception mode that misbehaves on purpose.
 
-    An empty-frame fault is a dropped frame (``None``); a NaN fault puts NaN into one
-    detection (or delivers one all-NaN detection when there is none).
+    An empty-frame fault is a dropped frame (``None``); a NaN fault makes one
+    detection non-finite (or delivers one non-finite detection when there is none),
+    raised as :class:`NonFiniteFrame` with the finite rest.
 
     Parameters
     ----------
@@ -58,7 +72,7 @@ class FaultInjector:
         self.inner, self.cfg, self.rng = inner, cfg, rng
         self.reset_tracker = False
 
-    def detect(self, scene: Scene, rng: np.random.Generator) -> Detections | None:
+    def detect(self, scene: Scene, rng: np.random.Generator) -> UncertainBoxes | None:
         u = self.rng.random(4)
         self.reset_tracker = bool(u[3] < self.cfg.tracker_reset)
         dets = self.inner.detect(scene, rng)
@@ -67,21 +81,21 @@ class FaultInjector:
         if u[0] < self.cfg.empty:
             return None  # a dropped frame
         if u[1] < self.cfg.nan:
-            mean, cov = dets.mean.copy(), dets.cov.copy()
             if len(dets):
-                mean[int(self.rng.integers(len(dets))), int(self.rng.integers(6))] = np.nan
-                return Detections(mean, cov, dets.truth)
-            return Detections(np.full((1, 6), np.nan), np.zeros((1, 6, 6)),
-                              np.full(1, -1, dtype=np.int64))
+                bad = int(self.rng.integers(len(dets)))
+                self.rng.integers(6)  # the parameter made NaN (kept: the same stream)
+                raise NonFiniteFrame(dets.select(np.arange(len(dets)) != bad), 1)
+            raise NonFiniteFrame(dets, 1)
         return dets
 
 
 def guarded_detect(perception: Perception, scene: Scene, rng: np.random.Generator,
-                   counts: FaultCounts) -> tuple[Detections, bool]:
+                   counts: FaultCounts) -> tuple[UncertainBoxes, bool]:
     """One perception frame that cannot raise.
 
     A perception mode returns ``None`` for a dropped frame (no message: distinct from a
-    frame that saw no objects, which is an empty :class:`Detections`).
+    frame that saw no objects, which is an empty ``UncertainBoxes``) and raises
+    :class:`NonFiniteFrame` for non-finite detections.
 
     Returns
     -------
@@ -89,18 +103,17 @@ def guarded_detect(perception: Perception, scene: Scene, rng: np.random.Generato
     degraded : True when the frame was faulty, so the planner should brake.
     """
     t = f"t={scene.time:.1f}s"
+    empty = UncertainBoxes(np.zeros((0, 6)), ids=np.zeros(0, dtype=np.int64), frame="road",
+                           origin=scene.ego[:2])
     try:
         dets = perception.detect(scene, rng)
+    except NonFiniteFrame as exc:
+        counts.add("nan", f"{t} dropped {exc.dropped} non-finite detection(s)")
+        return exc.boxes, True
     except Exception as exc:  # noqa: BLE001 - any perception failure is handled here
         counts.add("exception", f"{t} perception raised {type(exc).__name__}: {exc}")
-        return Detections.empty(), True
+        return empty, True
     if dets is None:
         counts.add("empty", f"{t} perception frame dropped (no detections delivered)")
-        return Detections.empty(), True
-    degraded = False
-    finite = np.isfinite(dets.mean).all(axis=1) & np.isfinite(dets.cov).all(axis=(1, 2))
-    if not finite.all():
-        counts.add("nan", f"{t} dropped {int((~finite).sum())} non-finite detection(s)")
-        dets = dets.select(finite)
-        degraded = True
-    return dets, degraded
+        return empty, True
+    return dets, False

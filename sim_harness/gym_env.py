@@ -1,10 +1,22 @@
 """``UncertainHighway-v0``: highway-env seen through uncertain perception, for any policy.
 
-The observation is what the harness's planner sees: the ego state and, for up to
-``max_objects`` tracked objects, the parameter mean (6,) and covariance (6, 6) in the
-road frame (DESIGN.md orientation) and the confidence hull's vertices, padded to
-``max_vertices`` by repeating the last vertex, with a mask of valid slots. The action
-is highway-env's ContinuousAction in DESIGN.md's frame: [acceleration, steering] in
+The observation is what the harness's planner sees, relative to the ego (the ego frame:
+origin at the ego's centre, x along its heading, y to its left; ``docs/design.md``,
+frames), for up to ``max_objects`` confirmed tracks, nearest first:
+
+- ``ego`` (3,): the ego's lateral position on the road ``y`` [m] (road frame), its
+  heading against the road [rad] and its speed [m/s];
+- ``mask`` (K,) int8: 1 for the slots holding a track;
+- ``mean`` (K, 6), ``cov`` (K, 6, 6): each track's box ``[x, y, log l, log w,
+  sin 2phi, cos 2phi]`` in the ego frame [m, log m] and its covariance;
+- ``velocity`` (K, 2): each track's velocity relative to the ego's, in the ego frame
+  [m/s];
+- ``hulls`` (K, V, 2): the setting's confidence hull of each track (any hull method,
+  ``calibrated`` included), ego frame [m], padded to ``max_vertices`` by repeating the
+  last vertex.
+
+Empty slots are zeros. The action
+is highway-env's ContinuousAction in the road frame of docs/design.md: [acceleration, steering] in
 [-1, 1], mapped to [-5, 5] m/s^2 and [-pi/4, pi/4] rad (positive steering turns left).
 Registration happens only in :func:`register_envs` (idempotent); importing this module
 has no side effects.
@@ -51,28 +63,30 @@ def _make_class():
 
         def __init__(self, config: SimConfig | None = None, max_objects: int = 16,
                      max_vertices: int = 72) -> None:
-            from sim_harness.hulls import check_hull_method
+            from sim_harness.calibrate import fit_calibration
+            from sim_harness.episode import check_hull_method
             from sim_harness.perception import make_perception
             from sim_harness.tracker import Tracker
 
             cfg = config or replace(default_config(),
                                     env=replace(default_config().env, duration=20.0))
             check_hull_method(cfg.planner.hull, cfg.perception)
-            if cfg.planner.hull == "calibrated":
-                raise ValueError("UncertainHighway-v0 does not take hull 'calibrated' yet; "
-                                 "use median, paper, joint or sampled")
             self.cfg = cfg
+            self.calibrator = (fit_calibration(cfg) if cfg.planner.hull == "calibrated"
+                               else None)
             self.max_objects, self.max_vertices = max_objects, max_vertices
             self._perception = make_perception(cfg)
             self._tracker_cls = Tracker
             self._adapter = None
+            self.last_hulls = None
             big = np.float64(1e6)
             k, v = max_objects, max_vertices
             self.observation_space = spaces.Dict({
-                "ego": spaces.Box(-big, big, (4,), np.float64),
+                "ego": spaces.Box(-big, big, (3,), np.float64),
                 "mask": spaces.MultiBinary(k),
                 "mean": spaces.Box(-big, big, (k, 6), np.float64),
                 "cov": spaces.Box(-big, big, (k, 6, 6), np.float64),
+                "velocity": spaces.Box(-big, big, (k, 2), np.float64),
                 "hulls": spaces.Box(-big, big, (k, v, 2), np.float64),
             })
             self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
@@ -104,32 +118,50 @@ def _make_class():
                 info
 
         def _observe(self):
-            from sim_harness.hulls import hull_vertices
+            from sim_harness.faults import FaultCounts, guarded_detect
+            from uncertain_objects import confidence_hulls
 
-            dets = self._perception.detect(self._scene, self._rng)
-            self._tracker.step(dets.mean, dets.cov, dets.truth, self._dt)
+            sc = self._scene
+            dets, _ = guarded_detect(self._perception, sc, self._rng, FaultCounts())
+            self._tracker.step(dets, self._dt)
             tracks = self._tracker.confirmed()
-            mean, cov = tracks.box_params()
-            order = np.argsort(np.hypot(*(mean[:, :2] - self._scene.ego[:2]).T), kind="stable")
-            order = order[: self.max_objects]
-            mean, cov = mean[order], cov[order]
-            hulls = hull_vertices(mean, cov, self.cfg.planner.hull, self.cfg.planner.p,
-                                  n_directions=self.cfg.planner.n_directions)
+            ex, ey, eyaw, speed = (float(v) for v in sc.ego)
+            c, s_ = np.cos(eyaw), np.sin(eyaw)
+            # the road frame seen from the ego: p -> R(-yaw) (p - e)
+            pose = (-(c * ex + s_ * ey), s_ * ex - c * ey, -eyaw)
+            boxes = tracks.boxes(origin=sc.ego[:2]).transform(pose, frame="ego")
+            order = np.argsort(np.hypot(boxes.mean[:, 0], boxes.mean[:, 1]), kind="stable")
+            boxes = boxes[order[: self.max_objects]]
+            opts = {"n_directions": self.cfg.planner.n_directions} \
+                if self.cfg.planner.hull in ("joint", "sampled", "calibrated") else {}
+            if self.calibrator is not None:
+                opts["calibrator"] = self.calibrator
+            hulls = confidence_hulls(boxes, self.cfg.planner.p, self.cfg.planner.hull, **opts)
             k, v = self.max_objects, self.max_vertices
+            n = len(boxes)
+            if n and hulls.vertices.shape[1] > v:
+                raise ValueError(f"a hull has {int(hulls.counts.max())} vertices, more than "
+                                 f"max_vertices={v}")
             obs = {
-                "ego": self._scene.ego.astype(np.float64),
+                "ego": np.array([ey, eyaw, speed]),
                 "mask": np.zeros(k, dtype=np.int8),
                 "mean": np.zeros((k, 6)),
                 "cov": np.zeros((k, 6, 6)),
+                "velocity": np.zeros((k, 2)),
                 "hulls": np.zeros((k, v, 2)),
             }
-            n = len(order)
             obs["mask"][:n] = 1
-            obs["mean"][:n], obs["cov"][:n] = mean, cov
-            for i, h in enumerate(hulls):
-                obs["hulls"][i] = _pad(h, v)
-            info = {"hull_vertices": hulls, "crashed": bool(self._scene.crashed),
-                    "track_ids": tracks.ids[order].copy()}
+            if n:
+                obs["mean"][:n], obs["cov"][:n] = boxes.mean, boxes.cov
+                ego_v = np.array([speed, 0.0])  # the ego's velocity in its own frame
+                obs["velocity"][:n] = boxes.velocity - ego_v
+                hv = hulls.vertices
+                obs["hulls"][:n, : hv.shape[1]] = hv
+                obs["hulls"][:n, hv.shape[1]:] = hv[:, -1:]
+            self.last_hulls = hulls  # the Hulls batch (with its boxes) behind obs["hulls"]
+            info = {"hull_counts": hulls.counts.copy(), "hull_levels": hulls.levels.copy(),
+                    "crashed": bool(sc.crashed),
+                    "track_ids": tracks.ids[order[: self.max_objects]].copy()}
             return obs, info
 
         def close(self):
@@ -138,16 +170,6 @@ def _make_class():
                 self._adapter = None
 
     return _UncertainHighwayEnv
-
-
-def _pad(vertices: np.ndarray, n: int) -> np.ndarray:
-    """Vertices padded to n by repeating the last one (the polygon is unchanged)."""
-    if len(vertices) > n:
-        raise ValueError(f"a hull has {len(vertices)} vertices, more than max_vertices={n}")
-    out = np.empty((n, 2))
-    out[: len(vertices)] = vertices
-    out[len(vertices):] = vertices[-1]
-    return out
 
 
 def __getattr__(name: str):

@@ -23,7 +23,7 @@ from collections import defaultdict
 import numpy as np
 
 from sim_harness.env_adapter import Scene
-from sim_harness.hulls import contains_points, polygon_area
+from uncertain_objects import Hulls
 from uncertain_objects.boxes import box_corners
 
 HARD_BRAKE = 4.0  # [m/s^2]
@@ -82,7 +82,7 @@ class EpisodeMetrics:
         self.blocked_only = 0
         self.emergencies = 0
         self.risks: list[float] = []
-        self._pending: dict[int, list[tuple[int, np.ndarray]]] = defaultdict(list)
+        self._pending: dict[int, list[tuple[int, Hulls]]] = defaultdict(list)
 
     def observe(self, scene: Scene, accel: float) -> None:
         """Record the ego's state, gaps and the action applied at this step."""
@@ -98,31 +98,35 @@ class EpisodeMetrics:
         pending = self._pending.pop(self.step, [])
         if pending:
             truth = true_corners(scene)
-            for tid, verts in pending:
+            for tid, hull in pending:
                 if tid in truth:
-                    self.cover_h[0] += contains_points(verts, truth[tid])
+                    self.cover_h[0] += int(hull.contains(truth[tid][None])[0])
                     self.cover_h[1] += 1
 
-    def observe_hulls(self, scene: Scene, truth_ids: np.ndarray, hulls_now: list,
-                      hulls_end: list) -> None:
+    def observe_hulls(self, scene: Scene, truth_ids: np.ndarray, hulls_now: Hulls,
+                      hulls_end: Hulls) -> None:
         """Score the current hulls against the truth; queue the horizon-end hulls.
 
         Parameters
         ----------
         truth_ids : (T,) the true object behind each track (-1: none).
-        hulls_now, hulls_end : (T) vertex arrays, now and at the horizon's end.
+        hulls_now, hulls_end : (T) hulls, now and at the horizon's end.
         """
         truth = true_corners(scene)
         sizes = {int(i): float(l * w) for i, l, w in zip(scene.ids, scene.length, scene.width)}
-        areas = polygon_area(hulls_now) if hulls_now else np.zeros(0)
-        for k, tid in enumerate(np.asarray(truth_ids).tolist()):
-            if tid < 0 or tid not in truth:
-                continue
-            self.cover[0] += contains_points(hulls_now[k], truth[tid])
+        tids = np.asarray(truth_ids).tolist()
+        rows = [k for k, tid in enumerate(tids) if tid >= 0 and tid in truth]
+        if not rows:
+            return
+        inside = hulls_now[rows].contains(np.stack([truth[tids[k]] for k in rows]))
+        areas = hulls_now[rows].area
+        for r, k in enumerate(rows):
+            tid = tids[k]
+            self.cover[0] += int(inside[r])
             self.cover[1] += 1
-            self.area_ratios.append(areas[k] / sizes[tid])
+            self.area_ratios.append(float(areas[r]) / sizes[tid])
             if k < len(hulls_end):
-                self._pending[self.step + self.horizon_steps].append((tid, hulls_end[k]))
+                self._pending[self.step + self.horizon_steps].append((tid, hulls_end[[k]]))
 
     def observe_plan(self, hull_blocked_only: bool, emergency: bool, risk: float) -> None:
         self.plans += 1

@@ -8,26 +8,23 @@ through :class:`uncertain_objects.CollisionChecker`. The best safe candidate's s
 profile is smoothed by :class:`sim_harness.speed_qp.SpeedQP` under the gaps the hulls
 leave; the smoothed trajectory is rolled out and checked again, and is driven only if it
 is safe (else the raw candidate is). With no safe candidate the ego brakes at full
-deceleration in its lane. All geometry is in the road frame, DESIGN.md orientation [m].
+deceleration in its lane. All geometry is in the road frame (``docs/design.md``,
+frames) [m]. Hulls come from :func:`uncertain_objects.confidence_hulls` as one
+:class:`uncertain_objects.Hulls` batch per planning step; the planner builds no hull.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from sim_harness.config import EnvConfig, PlannerConfig
 from sim_harness.controller import Rollout, rollout, speed_profile
-from sim_harness.hulls import (
-    convex_hulls,
-    hull_vertices,
-    mean_box_corners,
-    overlaps_box,
-    trajectories_blocked,
-)
 from sim_harness.speed_qp import NO_GAP, SpeedQP
+from uncertain_objects import CollisionChecker, Hulls, UncertainBoxes, confidence_hulls, risk_bound
 from uncertain_objects.boxes import box_corners
+from uncertain_objects.polygons import convex_hulls
 
 LANE_CHANGE_COST = 3.0  # [m] of progress a lane change must buy
 FALLBACK_MIN_S = 1.2  # [s] conflict-free time a fallback candidate must keep
@@ -46,10 +43,15 @@ class Plan:
     ``brake`` (a fault fallback).
     blocked : (C,) candidates the hulls blocked. blocked_true : (C,) candidates the true
     boxes blocked (None when no truth was given).
-    hulls_now, hulls_end : vertex arrays of each track's hull at the plan's start and
-    at the end of the horizon.
+    hulls_now, hulls_end : Hulls, each track's hull at the plan's start and at the end
+    of the horizon.
     risk : ``risk_bound`` of the driven plan when it was computed, else NaN.
-    candidates : (C, K + 1, 4) rolled-out candidate states (for drawing).
+    candidates : (C, K + 1, 4) rolled-out candidate states (for drawing and the conflict
+    metrics, :mod:`sim_harness.conflict_log`).
+    conflicts : (C, J) the hulls block candidate c in check interval j (None for the
+    fault fallback, which checks nothing).
+    chosen : index of the candidate driven (before smoothing); -1 for a brake that is no
+    candidate.
     """
 
     controls: np.ndarray
@@ -58,10 +60,12 @@ class Plan:
     kind: str
     blocked: np.ndarray
     blocked_true: np.ndarray | None
-    hulls_now: list
-    hulls_end: list
+    hulls_now: Hulls
+    hulls_end: Hulls
     risk: float
     candidates: np.ndarray
+    conflicts: np.ndarray | None = None
+    chosen: int = -1
 
     @property
     def hull_blocked_only(self) -> bool:
@@ -89,10 +93,12 @@ class Planner:
     cfg : planner settings (hull method, level p, horizon, limits).
     env : the scene's timing (policy step and integration substeps).
     rng : randomness for the sampled and paper hull methods.
+    calibrator : the :class:`uncertain_objects.Calibrator` of the ``calibrated`` hull
+        method (required for it).
     """
 
     def __init__(self, cfg: PlannerConfig, env: EnvConfig,
-                 rng: np.random.Generator | None = None) -> None:
+                 rng: np.random.Generator | None = None, calibrator=None) -> None:
         self.cfg, self.env = cfg, env
         self.dt = env.dt
         self.K = int(round(cfg.horizon_s / self.dt))
@@ -108,6 +114,9 @@ class Planner:
         # The QP brakes at most comfortably; harder braking is the emergency fallback's.
         self.qp = _speed_qp(self.K, self.dt, cfg.accel_max, cfg.brake_comfort)
         self._ego_size = (5.0, 2.0)
+        if cfg.hull == "calibrated" and calibrator is None:
+            raise ValueError("hull 'calibrated' needs a calibrator")
+        self.calibrator = calibrator
 
     @property
     def check_times(self) -> np.ndarray:
@@ -127,30 +136,37 @@ class Planner:
                                                              np.sin(f[..., 2])], axis=-1)
         ahead = corners[:, :, :2] + reach[:, :, None, :]  # the two front corners, moved
         pts = np.concatenate([corners, ahead], axis=2)  # (C, F, 6, 2)
-        sets = [pts[i, j * m:(j + 1) * m + 1].reshape(-1, 2)
-                for i in range(c) for j in range(self.J)]
-        flat = convex_hulls(sets)
+        sets = np.stack([pts[i, j * m:(j + 1) * m + 1].reshape(-1, 2)
+                         for i in range(c) for j in range(self.J)])
+        verts, counts = convex_hulls(sets)
+        flat = [verts[k, :counts[k]] for k in range(len(counts))]
         return [flat[i * self.J:(i + 1) * self.J] for i in range(c)]
 
-    def object_swept(self, verts: list[list[np.ndarray]]) -> list[list[np.ndarray]]:
-        """Per check interval j, per object: hull of its polygons at j and j + 1."""
-        n = len(verts[0]) if verts else 0
-        if n == 0:
-            return [[] for _ in range(self.J)]
-        sets = [np.concatenate([verts[j][t], verts[j + 1][t]])
-                for j in range(self.J) for t in range(n)]
-        flat = convex_hulls(sets)
-        return [flat[j * n:(j + 1) * n] for j in range(self.J)]
+    def object_swept(self, hulls: list[Hulls]) -> list[Hulls]:
+        """Per check interval j: each object's hulls at j and j + 1 together
+        (:meth:`uncertain_objects.Hulls.swept`)."""
+        return [hulls[j].swept(hulls[j + 1]) for j in range(self.J)]
 
-    def blocked(self, ego: list[list[np.ndarray]], obstacles: list[list[np.ndarray]]
-                ) -> np.ndarray:
+    def truth_swept(self, corners: np.ndarray) -> list[list[np.ndarray]]:
+        """Per check interval j: each true footprint (J + 1, N, 4, 2) at j and j + 1
+        together, as vertex arrays."""
+        out = []
+        for j in range(self.J):
+            verts, counts = convex_hulls(np.concatenate([corners[j], corners[j + 1]], axis=1))
+            out.append([verts[k, :counts[k]] for k in range(len(counts))])
+        return out
+
+    def blocked(self, ego: list[list[np.ndarray]], obstacles: list) -> np.ndarray:
         """(C,) whether any swept ego polygon of a candidate meets a swept obstacle."""
         return self.conflicts(ego, obstacles).any(axis=1)
 
-    def conflicts(self, ego: list[list[np.ndarray]], obstacles: list[list[np.ndarray]]
-                  ) -> np.ndarray:
-        """(C, J) whether a candidate's swept polygon meets a swept obstacle per interval."""
-        return trajectories_blocked(obstacles, ego)
+    def conflicts(self, ego: list[list[np.ndarray]], obstacles: list) -> np.ndarray:
+        """(C, J) whether a candidate's swept polygon meets a swept obstacle per interval:
+        one time-indexed :class:`uncertain_objects.CollisionChecker` for all steps."""
+        if len(ego) == 0 or sum(len(o) for o in obstacles) == 0:
+            return np.zeros((len(ego), len(obstacles)), dtype=bool)
+        checker = CollisionChecker([o if isinstance(o, Hulls) else list(o) for o in obstacles])
+        return np.asarray(checker.query_trajectories(ego).by_step, dtype=bool)
 
     # -- planning ---------------------------------------------------------------------
     def candidates(self, ego: np.ndarray, lanes_y: np.ndarray
@@ -170,25 +186,33 @@ class Planner:
                               self.cfg.brake_comfort)
         return lane_idx, lanes_y[lane_idx], v_ref
 
-    def hulls(self, pred_mean: np.ndarray, pred_cov: np.ndarray) -> list[list[np.ndarray]]:
-        """Hull vertices per check time and track from predictions (J+1, T, 6[, 6])."""
-        jt = pred_mean.shape[:2]
-        flat = hull_vertices(pred_mean.reshape(-1, 6), pred_cov.reshape(-1, 6, 6),
-                             self.cfg.hull, self.cfg.p, self.rng, self.cfg.n_directions,
-                             self.cfg.mc_samples)
-        return [flat[j * jt[1]:(j + 1) * jt[1]] for j in range(jt[0])]
+    def hull_options(self) -> dict:
+        """The options of :func:`uncertain_objects.confidence_hulls` for the setting."""
+        method, opts = self.cfg.hull, {}
+        if method in ("joint", "sampled", "calibrated"):
+            opts["n_directions"] = self.cfg.n_directions
+        if method in ("sampled", "paper"):
+            opts["rng"] = self.rng
+            if self.cfg.mc_samples is not None:
+                opts["n_samples"] = int(self.cfg.mc_samples)
+        if method == "calibrated":
+            opts["calibrator"] = self.calibrator
+        return opts
+
+    def hulls(self, boxes: UncertainBoxes) -> Hulls:
+        """The setting's confidence hulls of some boxes (one library call)."""
+        return confidence_hulls(boxes, self.cfg.p, self.cfg.hull, **self.hull_options())
 
     def plan(self, ego: np.ndarray, ego_length: float, ego_width: float, lanes_y: np.ndarray,
-             pred_mean: np.ndarray, pred_cov: np.ndarray,
-             true_corners: np.ndarray | None = None) -> Plan:
+             predictions: list[UncertainBoxes], true_corners: np.ndarray | None = None) -> Plan:
         """Choose and smooth a trajectory.
 
         Parameters
         ----------
         ego : (4,) [x, y, yaw, speed]. ego_length, ego_width : [m].
         lanes_y : (L,) lane centres [m].
-        pred_mean : (J + 1, T, 6), pred_cov : (J + 1, T, 6, 6): each track's predicted
-            box at :attr:`check_times`.
+        predictions : J + 1 UncertainBoxes, the tracks' boxes predicted to
+            :attr:`check_times` (the same tracks in each).
         true_corners : optional (J + 1, N, 4, 2) true footprints at the same times (for
             the blocked-share metric only; they never steer the plan).
         """
@@ -198,28 +222,23 @@ class Planner:
         ego_polys = self.ego_swept(ro, ego_length, ego_width)
         # Objects within reach, judged on their mean boxes (hulls are built for them only,
         # except now and at the horizon's end, which the metrics score for every track).
-        near = self._near([list(mean_box_corners(m)) for m in pred_mean], ro)
+        near = self._near(np.stack([b.corners() for b in predictions]), ro)
         # One library call for all hulls: its per-call cost dominates at this size.
-        n_obj = pred_mean.shape[1]
-        mids = pred_mean[1:-1, near].reshape(-1, 6)
-        flat = hull_vertices(
-            np.concatenate([pred_mean[[0, -1]].reshape(-1, 6), mids]),
-            np.concatenate([pred_cov[[0, -1]].reshape(-1, 6, 6),
-                            pred_cov[1:-1, near].reshape(-1, 6, 6)]),
-            self.cfg.hull, self.cfg.p, self.rng, self.cfg.n_directions, self.cfg.mc_samples)
+        n_obj = len(predictions[0])
+        flat = self.hulls(UncertainBoxes.concatenate(
+            [predictions[0], predictions[-1]] + [b[near] for b in predictions[1:-1]]))
         ends = [flat[:n_obj], flat[n_obj:2 * n_obj]]
         m = len(near)
         mid = [flat[2 * n_obj + j * m: 2 * n_obj + (j + 1) * m] for j in range(self.J - 1)]
-        verts = [[ends[0][t] for t in near]] + mid + [[ends[1][t] for t in near]]
-        obstacles = self.object_swept(verts)
+        obstacles = self.object_swept([ends[0][near]] + mid + [ends[1][near]])
         conflicts = self.conflicts(ego_polys, obstacles)
         blocked = conflicts.any(axis=1)
         blocked_true = None
         if true_corners is not None:
             blocked_true = blocked.copy()  # only hull-blocked candidates can differ
             if blocked.any():
-                tnear = self._near([list(c) for c in true_corners], ro)
-                truth = self.object_swept([[c[t] for t in tnear] for c in true_corners])
+                tnear = self._near(true_corners, ro)
+                truth = self.truth_swept(true_corners[:, tnear])
                 sub = np.flatnonzero(blocked)
                 blocked_true[sub] = self.blocked([ego_polys[i] for i in sub], truth)
         hulls_now, hulls_end = ends[0], ends[1]
@@ -233,9 +252,10 @@ class Planner:
             if first[best] * self.cfg.check_dt >= FALLBACK_MIN_S:
                 return Plan(ro.controls[best], ro.states[best], int(lane_idx[best]),
                             "emergency", blocked, blocked_true, hulls_now, hulls_end,
-                            float("nan"), ro.states)
-            return self._brake(ego, ego_length, lanes_y, self.cfg.brake_max, "emergency",
-                               blocked, blocked_true, hulls_now, hulls_end, ro.states)
+                            float("nan"), ro.states, conflicts, best)
+            brake = self._brake(ego, ego_length, lanes_y, self.cfg.brake_max, "emergency",
+                                blocked, blocked_true, hulls_now, hulls_end, ro.states)
+            return replace(brake, conflicts=conflicts)
         progress = ro.states[safe, -1, 0] - ego[0]
         score = progress - LANE_CHANGE_COST * (lane_idx[safe] != cur)
         risk = np.full(ro.states.shape[0], np.nan)
@@ -245,7 +265,7 @@ class Planner:
             top = np.argsort(-score, kind="stable")[: self.cfg.risk_top_k]
             for i in top:
                 risk[safe[i]] = self._risk(ro.states[safe[i]], ego_length, ego_width,
-                                           pred_mean[:, near], pred_cov[:, near])
+                                           [b[near] for b in predictions])
             score = score.copy()
             score[top] -= self.cfg.risk_weight * risk[safe[top]]
             score[np.setdiff1d(np.arange(score.size), top)] = -np.inf
@@ -260,60 +280,60 @@ class Planner:
             if not self.blocked(self.ego_swept(ro_s, ego_length, ego_width), obstacles)[0]:
                 kind, chosen, pick = "smoothed", ro_s, 0
         return Plan(chosen.controls[pick], chosen.states[pick], int(lane_idx[best]), kind,
-                    blocked, blocked_true, hulls_now, hulls_end, float(risk[best]), ro.states)
+                    blocked, blocked_true, hulls_now, hulls_end, float(risk[best]), ro.states,
+                    conflicts, best)
 
-    def _risk(self, states: np.ndarray, length: float, width: float, pred_mean: np.ndarray,
-              pred_cov: np.ndarray) -> float:
-        """``uncertain_objects.risk_bound`` of one trajectory (K + 1, 4) at the check times."""
-        from uncertain_objects import UncertainBoxes, risk_bound
-
+    def _risk(self, states: np.ndarray, length: float, width: float,
+              predictions: list[UncertainBoxes]) -> float:
+        """``uncertain_objects.risk_bound`` of one trajectory (K + 1, 4) at the check times
+        (for calibrated hulls, under the calibrator's scaled covariances)."""
         s = states[:: self.check_every]
         ego = box_corners(s[:, 0], s[:, 1], s[:, 2], length, width)
-        preds = [UncertainBoxes(pred_mean[j], cov=pred_cov[j]) for j in range(self.J + 1)]
-        return float(risk_bound(ego, preds, swept=True))
+        if self.calibrator is not None and self.cfg.hull == "calibrated":
+            predictions = [self.calibrator.apply(b) for b in predictions]
+        return float(risk_bound(ego, predictions, swept=True))
 
-    def _near(self, verts: list[list[np.ndarray]], ro: Rollout) -> list[int]:
-        """Objects whose polygons come within reach of any candidate (bounding boxes).
+    def _near(self, corners: np.ndarray, ro: Rollout) -> list[int]:
+        """Objects whose footprints (J + 1, N, 4, 2) come within reach of any candidate
+        (bounding boxes).
 
         The region is the bounding box of every candidate's footprints, grown by
         :data:`REACH_MARGIN`; objects outside it cannot meet a candidate or the
         smoothed profile.
         """
-        if not verts or not verts[0]:
+        if corners.shape[1] == 0:
             return []
         xy = ro.fine[..., :2].reshape(-1, 2)
         lo = xy.min(axis=0) - REACH_MARGIN
         hi = xy.max(axis=0) + REACH_MARGIN
-        keep = np.zeros(len(verts[0]), dtype=bool)
-        for v in verts:
-            keep |= overlaps_box(v, lo, hi)
+        cmin, cmax = corners.min(axis=2), corners.max(axis=2)  # (J + 1, N, 2)
+        keep = np.all((cmax >= lo) & (cmin <= hi), axis=2).any(axis=0)
         # A follower in the ego's own lane band is the follower's to avoid: checking it
         # would make the ego brake in front of it.
         x0, y0, _, _ = ro.fine[0, 0]
         length, width = self._ego_size
-        sizes = np.array([len(v) for v in verts[0]])
-        starts = np.r_[0, np.cumsum(sizes)[:-1]]
-        allv = np.concatenate(verts[0])
-        vmax = np.maximum.reduceat(allv, starts, axis=0)
-        vmin = np.minimum.reduceat(allv, starts, axis=0)
+        vmin, vmax = cmin[0], cmax[0]
         behind = (vmax[:, 0] < x0 - length / 2) & (vmax[:, 1] > y0 - width / 2) \
             & (vmin[:, 1] < y0 + width / 2)
         return np.flatnonzero(keep & ~behind).tolist()
 
     def _gaps(self, states: np.ndarray, length: float, width: float,
-              obstacles: list[list[np.ndarray]], x0: float) -> np.ndarray:
+              obstacles: list[Hulls], x0: float) -> np.ndarray:
         """Furthest admissible travel (K,) behind the hulls in the ego's lateral band [m]."""
         s_max = np.full(self.K, NO_GAP)
+        bounds = [o.bounds for o in obstacles]
         for k in range(self.K):
             j = min(k // self.check_every, self.J - 1)
+            lo, hi = bounds[j]
+            if not len(lo):
+                continue
             y = states[k + 1, 1]
-            for v in obstacles[j]:
-                if v[:, 1].max() < y - width / 2 - 0.3 or v[:, 1].min() > y + width / 2 + 0.3:
-                    continue
-                front = v[:, 0].min()
-                if front <= x0 + length / 2:  # beside or behind the ego: not a gap
-                    continue
-                s_max[k] = min(s_max[k], front - x0 - length / 2 - self.cfg.gap_margin)
+            # in the ego's lateral band, and ahead of the ego (else not a gap)
+            ok = ~((hi[:, 1] < y - width / 2 - 0.3) | (lo[:, 1] > y + width / 2 + 0.3)) \
+                & (lo[:, 0] > x0 + length / 2)
+            if ok.any():
+                s_max[k] = min(s_max[k],
+                               float((lo[ok, 0] - x0 - length / 2 - self.cfg.gap_margin).min()))
         return s_max
 
     def _brake(self, ego, length, lanes_y, decel, kind, blocked, blocked_true, hulls_now,
@@ -328,5 +348,6 @@ class Planner:
     def brake(self, ego: np.ndarray, length: float, lanes_y: np.ndarray) -> Plan:
         """The fault fallback: comfortable braking in the nearest lane."""
         empty = np.zeros(0, dtype=bool)
+        none = Hulls.empty(self.cfg.p, self.cfg.hull)
         return self._brake(ego, length, lanes_y, self.cfg.brake_comfort, "brake", empty,
-                           None, [], [], np.zeros((0, self.K + 1, 4)))
+                           None, none, none, np.zeros((0, self.K + 1, 4)))

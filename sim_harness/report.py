@@ -1,8 +1,12 @@
-"""Per-setting aggregates, the markdown report and the Pareto plot of a sweep.
+"""Per-setting aggregates, the markdown report and its plots of a sweep.
 
+Settings are keyed by scenario, perception, hull method, level and miscalibration.
 Collision rates carry Clopper-Pearson 95% intervals. Progress is relative to the
-oracle peer (our planner on true boxes) on the same seeds: total distance over the
-oracle's total, with a paired bootstrap 95% interval over seeds.
+oracle peer (our planner on true boxes) of the same scenario on the same seeds: total
+distance over the oracle's total, with a paired bootstrap 95% interval over seeds.
+Missed-conflict and false-alarm rates pool the (planning step, candidate) pairs of all
+episodes of a setting, with Wilson 95% intervals (docs/design.md, "closed-loop
+benchmark").
 """
 
 from __future__ import annotations
@@ -12,21 +16,14 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from scipy.stats import beta
+
+from sim_harness.conflict_metrics import wilson_interval
+from sim_harness.episode import KEY_COLUMNS, STAGES
+from uncertain_objects.stats import clopper_pearson
 
 MEAN_COLUMNS = ("distance_m", "mean_speed", "coverage", "coverage_horizon", "hull_area_ratio",
                 "blocked_share", "emergency_share", "hard_brake_s", "min_gap_m")
 FAULT_COLUMNS = ("faults_empty", "faults_nan", "faults_exception", "faults_tracker_reset")
-
-
-def clopper_pearson(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
-    """Exact binomial interval for k successes in n trials."""
-    if n == 0:
-        return float("nan"), float("nan")
-    a = 1.0 - level
-    lo = 0.0 if k == 0 else float(beta.ppf(a / 2, k, n - k + 1))
-    hi = 1.0 if k == n else float(beta.ppf(1 - a / 2, k + 1, n - k))
-    return lo, hi
 
 
 def progress_ratio(rows: Sequence[dict], oracle: dict, n_boot: int = 2000
@@ -52,7 +49,12 @@ def progress_ratio(rows: Sequence[dict], oracle: dict, n_boot: int = 2000
 def setting_key(row: dict) -> str:
     p = row["p"]
     p_txt = "-" if isinstance(p, float) and math.isnan(p) else f"{p:g}"
-    return f"{row['perception']}/{row['hull']}/p={p_txt}/m={row['miscalibration']:g}"
+    lat = row.get("latency_s", 0.0)
+    lat_txt = f"/L={lat:g}s" if isinstance(lat, int | float) and lat > 0 else ""
+    # rows from before scenarios (no scenario column) keep their names
+    scenario = f"{row['scenario']}/" if "scenario" in row else ""
+    return (f"{scenario}{row['perception']}/{row['hull']}/p={p_txt}"
+            f"/m={row['miscalibration']:g}{lat_txt}")
 
 
 def _clean(x):
@@ -72,13 +74,16 @@ def summarize(rows: Sequence[dict]) -> dict:
     groups: dict[str, list[dict]] = {}
     for r in rows:
         groups.setdefault(setting_key(r), []).append(r)
-    oracle = {r["seed"]: r["distance_m"] for r in rows if r["hull"] == "oracle"}
+    oracle: dict[str, dict] = {}
+    for r in rows:
+        if r["hull"] == "oracle":
+            oracle.setdefault(r.get("scenario", "cruise"), {})[r["seed"]] = r["distance_m"]
     out = []
     for key, rs in groups.items():
         n = len(rs)
         k = int(sum(r["collided"] for r in rs))
         lo, hi = clopper_pearson(k, n)
-        prog, plo, phi = progress_ratio(rs, oracle)
+        prog, plo, phi = progress_ratio(rs, oracle.get(rs[0].get("scenario", "cruise"), {}))
         ttc = np.array([r["min_ttc_s"] for r in rs], dtype=np.float64)
         entry = {
             "setting": key, "perception": rs[0]["perception"], "hull": rs[0]["hull"],
@@ -91,43 +96,230 @@ def summarize(rows: Sequence[dict]) -> dict:
             entry[f"mean_{c}"] = _nanmean([r[c] for r in rs])
         for c in FAULT_COLUMNS:
             entry[c] = int(sum(r.get(c, 0) for r in rs))
+        entry.update(conflict_entry(rs))
         out.append({k2: (_clean(v) if not isinstance(v, list) else [_clean(x) for x in v])
                     for k2, v in entry.items()})
     return {"settings": out, "episodes": len(rows),
             "seeds": sorted({int(r["seed"]) for r in rows})}
 
 
+def _count(rs: Sequence[dict], column: str) -> int:
+    return int(sum(r[column] for r in rs if _finite(r.get(column))))
+
+
+def _finite(x) -> bool:
+    return isinstance(x, int | float) and math.isfinite(x)
+
+
+def conflict_entry(rs: Sequence[dict]) -> dict:
+    """A setting's pooled conflict, event and comfort aggregates (rows lacking the
+    columns, from older journals, count as nothing measured)."""
+    pairs = _count(rs, "conflict_pairs")
+    missed, alarms = _count(rs, "missed_conflicts"), _count(rs, "false_alarms")
+    events, hit = _count(rs, "events"), _count(rs, "event_collisions")
+    km = sum(r["distance_m"] for r in rs) / 1000.0
+    nan = float("nan")
+    return {
+        "scenario": rs[0].get("scenario", "cruise"),
+        "conflict_pairs": pairs, "missed_conflicts": missed, "false_alarms": alarms,
+        "missed_conflict_rate": missed / pairs if pairs else nan,
+        "missed_conflict_ci95": list(wilson_interval(missed, pairs)) if pairs else [nan, nan],
+        "false_alarm_rate": alarms / pairs if pairs else nan,
+        "false_alarm_ci95": list(wilson_interval(alarms, pairs)) if pairs else [nan, nan],
+        "events": events, "event_collisions": hit,
+        "event_collision_rate": hit / events if events else nan,
+        "event_collision_ci95": list(clopper_pearson(hit, events)) if events else [nan, nan],
+        "collisions_per_km": (sum(r["collided"] for r in rs) / km) if km > 0 else nan,
+        "mean_regret": _nanmean([r.get("regret", nan) for r in rs]),
+        "mean_ttc_below_0_95s_share": _nanmean([r.get("ttc_below_0_95s_share", nan)
+                                                for r in rs]),
+        "max_abs_jerk": float(np.nanmax([r.get("max_abs_jerk", nan) for r in rs]))
+        if any(_finite(r.get("max_abs_jerk")) for r in rs) else nan,
+        "mean_comfort_violation_share": _nanmean([r.get("comfort_violation_share", nan)
+                                                  for r in rs]),
+    }
+
+
 def _f(x, digits: int = 3) -> str:
     return "-" if x is None else f"{x:.{digits}f}"
 
 
+PEERS = ("oracle", "idm")
+
+# Every column of the report's table, defined in the report itself.
+COLUMN_DEFINITIONS = (
+    ("n", "episodes of the setting"),
+    ("collision rate", "share of episodes that ended in highway-env's crash flag, with a "
+     "Clopper-Pearson 95% interval"),
+    ("progress vs oracle", "the setting's total distance over the oracle peer's (our planner "
+     "on true boxes) on the same seeds, with a paired bootstrap 95% interval"),
+    ("coverage", "share of (object, planning step) pairs whose true footprint lies inside "
+     "the track's current hull; n/a for the peers, whose boxes are the true ones"),
+    ("coverage @ horizon", "the same for the hull predicted one planning horizon earlier, "
+     "against the footprint at the horizon's end"),
+    ("hull/true area", "mean hull area over the true footprint's area"),
+    ("blocked share", "share of planning steps at which the hulls blocked a candidate "
+     "trajectory that the true boxes, moved at their true velocities, allowed (the cost of "
+     "caution)"),
+    ("emergency share", "share of planning steps at which no candidate trajectory was safe "
+     "and the planner fell back to its emergency brake"),
+    ("median min TTC", "median over episodes of the smallest time to collision with the "
+     "vehicle ahead [s]"),
+    ("faults", "injected perception and tracker faults survived (with --faults)"),
+)
+
+# The conflict table's columns (docs/design.md, "closed-loop benchmark").
+CONFLICT_DEFINITIONS = (
+    ("pairs", "(planning step, candidate trajectory) pairs scored: at each planning step "
+     "every candidate the planner rolled out, checked once against the hulls and once "
+     "against the other vehicles' recorded motion in the episode"),
+    ("missed-conflict rate", "share of the pairs that the hulls called free while the "
+     "recorded motion collides with the candidate within the horizon (the safety-side "
+     "error), with a Wilson 95% interval over pairs (pairs of one episode are correlated, "
+     "so the interval is narrower than one over episodes would be)"),
+    ("false-alarm rate", "share of the pairs that the hulls blocked while the recorded "
+     "motion leaves the candidate free (the cost of caution), with a Wilson 95% interval"),
+    ("regret", "mean over planning steps of the progress [m] of the best candidate that "
+     "the recorded motion leaves free minus the progress of the candidate driven"),
+    ("events", "scripted hazards met (cut-ins, hard braking, cut-outs, fast cars from "
+     "behind), the same for every setting on the same seeds"),
+    ("event collisions", "scripted events followed by the ego's crash within 5 s, as a "
+     "share of the events with a Clopper-Pearson 95% interval"),
+    ("collisions/km", "crashes per kilometre driven, over all episodes of the setting"),
+    ("TTC < 0.95 s", "mean share of steps at which the ego, moving on at constant "
+     "velocity with the vehicles ahead of it, would touch one within 0.95 s (nuPlan's "
+     "bound)"),
+    ("max |jerk|", "the largest absolute longitudinal jerk of the ego over all episodes "
+     "[m/s^3], from its recorded speed"),
+    ("comfort violations", "mean share of steps breaking nuPlan's comfort limits: "
+     "longitudinal acceleration outside -4.05..2.40 m/s^2, jerk above 4.13 m/s^3 or "
+     "lateral acceleration above 4.89 m/s^2"),
+)
+
+
+def conflict_markdown(summary: dict) -> list[str]:
+    """The conflict, event and comfort table with its definitions (markdown lines)."""
+    rows = summary["settings"]
+    if not any(s.get("conflict_pairs") or s.get("events") for s in rows):
+        return []  # nothing scored (rows from before the conflict columns)
+
+    def ci(x, lo_hi, digits):
+        return "-" if x is None else f"{_f(x, digits)} [{_f(lo_hi[0], digits)}, " \
+            f"{_f(lo_hi[1], digits)}]"
+
+    lines = ["", "## Conflicts, events and comfort", "",
+             "| setting | pairs | missed-conflict rate [95% CI] | false-alarm rate [95% CI] "
+             "| regret [m] | events | event collisions [95% CI] | collisions/km "
+             "| TTC < 0.95 s | max abs jerk [m/s^3] | comfort violations |",
+             "|---" * 11 + "|"]
+    for s in rows:
+        lines.append(
+            f"| {s['setting']} | {s['conflict_pairs']} "
+            f"| {ci(s['missed_conflict_rate'], s['missed_conflict_ci95'], 4)} "
+            f"| {ci(s['false_alarm_rate'], s['false_alarm_ci95'], 4)} "
+            f"| {_f(s['mean_regret'], 2)} | {s['events']} "
+            f"| {ci(s['event_collision_rate'], s['event_collision_ci95'], 3)} "
+            f"| {_f(s['collisions_per_km'])} | {_f(s['mean_ttc_below_0_95s_share'])} "
+            f"| {_f(s['max_abs_jerk'], 2)} | {_f(s['mean_comfort_violation_share'])} |")
+    lines += ["", "Columns:", ""]
+    lines += [f"- **{name}**: {text}." for name, text in CONFLICT_DEFINITIONS]
+    if any(s["conflict_pairs"] for s in rows):
+        lines += ["", "![missed-conflict rate against false-alarm rate](conflicts.png)"]
+    return lines + [""]
+
+
+def conflict_plot(summary: dict, path: Path) -> bool:
+    """Missed-conflict rate against false-alarm rate per method, one panel per scenario,
+    with Wilson 95% intervals; False (nothing written) when no pairs were scored."""
+    rows = [s for s in summary["settings"] if s.get("conflict_pairs")]
+    if not rows:
+        return False
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    scenarios = list(dict.fromkeys(s["scenario"] for s in rows))
+    fig, axes = plt.subplots(1, len(scenarios), figsize=(5.2 * len(scenarios) + 2.5, 4.4),
+                             squeeze=False)
+    labels = list(dict.fromkeys(s["setting"].split("/", 1)[1] for s in rows))
+    colors = plt.get_cmap("tab10" if len(labels) <= 10 else "tab20")
+    markers = "osD^v<>Ph*X"
+    for ax, name in zip(axes[0], scenarios):
+        for s in rows:
+            if s["scenario"] != name:
+                continue
+            i = labels.index(s["setting"].split("/", 1)[1])
+            x, y = s["false_alarm_rate"], s["missed_conflict_rate"]
+            (xl, xh), (yl, yh) = s["false_alarm_ci95"], s["missed_conflict_ci95"]
+            # Wilson bounds at k = 0 or k = n may round past the estimate by an ulp
+            ax.errorbar(x, y, xerr=[[max(x - xl, 0.0)], [max(xh - x, 0.0)]],
+                        yerr=[[max(y - yl, 0.0)], [max(yh - y, 0.0)]],
+                        fmt=markers[i % len(markers)], color=colors(i % colors.N), capsize=3,
+                        alpha=0.85, label=labels[i].replace("/", " "))
+        ax.set_title(name)
+        ax.set_xlabel("false-alarm rate (hulls block, truth free)")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("missed-conflict rate (hulls free, truth collides)")
+    handles, names = [], []
+    for ax in axes[0]:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab not in names:
+                handles.append(h)
+                names.append(lab)
+    fig.legend(handles, names, fontsize=7, loc="center right", frameon=False)
+    fig.tight_layout(rect=(0, 0, 1 - 2.3 / fig.get_figwidth(), 1))
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return True
+
+
 def markdown(summary: dict, timings: Sequence[dict] = ()) -> str:
-    """The report as markdown text."""
+    """The report as markdown text: a single run (one setting besides the peers) is
+    titled and worded as one; every column is defined below the table; without the
+    oracle peer the progress column and the Pareto plot give way to a sentence."""
+    own = [s for s in summary["settings"] if s["hull"] not in PEERS]
+    single = len(own) <= 1
+    has_progress = any(s["progress_vs_oracle"] is not None for s in summary["settings"])
+    n_seeds = len(summary["seeds"])
     lines = [
-        "# Closed-loop sweep", "",
-        f"{summary['episodes']} episodes; every setting on the same "
-        f"{len(summary['seeds'])} seeds. Collision: highway-env's crash flag, Clopper-Pearson "
-        "95% interval. Progress: total distance over the oracle peer's on the same seeds, "
-        "paired bootstrap 95% interval. Coverage: share of (object, planning step) pairs "
-        "whose true footprint lies in its hull (now / at the horizon's end).", "",
-        "| setting | n | collision rate [95% CI] | progress vs oracle [95% CI] | coverage "
-        "| coverage @ horizon | hull/true area | blocked share | emergency share "
+        "# Closed-loop run" if single else "# Closed-loop sweep", "",
+        (f"{summary['episodes']} episodes on {n_seeds} seed{'s' if n_seeds != 1 else ''}"
+         + ("" if len(summary["settings"]) == 1 else "; every setting on the same seeds")
+         + "." + ("" if has_progress else " Progress relative to the oracle is not measured: "
+                  "the run has no oracle peer (it ran with --no-peers).")), "",
+        "| setting | n | collision rate [95% CI] "
+        + ("| progress vs oracle [95% CI] " if has_progress else "")
+        + "| coverage | coverage @ horizon | hull/true area | blocked share | emergency share "
         "| median min TTC [s] | faults |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---" * (10 + has_progress) + "|",
     ]
     for s in summary["settings"]:
         ci, pci = s["collision_ci95"], s["progress_ci95"]
         faults = sum(s[c] for c in FAULT_COLUMNS)
+        peer = s["hull"] in PEERS
+        cov = ("n/a", "n/a") if peer else (_f(s["mean_coverage"]),
+                                           _f(s["mean_coverage_horizon"]))
+        prog = ""
+        if has_progress:
+            prog = (f"| {_f(s['progress_vs_oracle'])} [{_f(pci[0])}, {_f(pci[1])}] "
+                    if pci[0] is not None else f"| {_f(s['progress_vs_oracle'])} ")
         lines.append(
             f"| {s['setting']} | {s['episodes']} | {_f(s['collision_rate'])} "
-            f"[{_f(ci[0])}, {_f(ci[1])}] | {_f(s['progress_vs_oracle'])} "
-            f"[{_f(pci[0])}, {_f(pci[1])}] | {_f(s['mean_coverage'])} "
-            f"| {_f(s['mean_coverage_horizon'])} | {_f(s['mean_hull_area_ratio'], 2)} "
+            f"[{_f(ci[0])}, {_f(ci[1])}] {prog}| {cov[0]} "
+            f"| {cov[1]} | {'n/a' if peer else _f(s['mean_hull_area_ratio'], 2)} "
             f"| {_f(s['mean_blocked_share'])} | {_f(s['mean_emergency_share'])} "
             f"| {_f(s['median_min_ttc_s'], 2)} | {faults} |")
+    if n_seeds == 1:
+        lines += ["", "**Warning:** one episode per setting: a rate from one episode is 0 "
+                  "or 1 and progress has no interval; run more --episodes before comparing "
+                  "settings."]
+    lines += ["", "Columns:", ""]
+    lines += [f"- **{name}**: {text}." for name, text in COLUMN_DEFINITIONS
+              if has_progress or name != "progress vs oracle"]
+    lines.append("- A dash marks a value with nothing to measure (no pairs, or one episode "
+                 "for an interval).")
     if timings:
-        from sim_harness.sweep import KEY_COLUMNS, STAGES
-
         sums: dict[str, float] = {}
         for t in timings:
             for k, v in t.items():
@@ -143,7 +335,12 @@ def markdown(summary: dict, timings: Sequence[dict] = ()) -> str:
             lines[-1] += "; of perceive: " + ", ".join(
                 f"{k} {v:.1f} s ({100 * v / whole:.0f}%)" for k, v in parts.items())
         lines.append("")
-    lines += ["", "![Pareto plot](pareto.png)", ""]
+    if has_progress:
+        lines += ["", "![Pareto plot](pareto.png)", ""]
+    else:
+        lines += ["", "No Pareto plot: it plots collision rate against progress relative to "
+                  "the oracle, which needs the oracle peer (run without --no-peers).", ""]
+    lines += conflict_markdown(summary)
     return "\n".join(lines)
 
 
@@ -194,6 +391,20 @@ def read_rows(path: Path) -> list[dict]:
         return [{k: num(v) for k, v in r.items()} for r in csv.DictReader(fh)]
 
 
-def write_report(out: Path, summary: dict, timings: Sequence[dict] = ()) -> None:
-    (out / "report.md").write_text(markdown(summary, timings))
-    pareto_plot(summary, out / "pareto.png")
+def write_report(out: Path, summary: dict, timings: Sequence[dict] = ()) -> list[str]:
+    """Write ``report.md`` and, where there is something to plot, ``pareto.png``
+    (a stale one from an earlier run is removed); returns the names written."""
+    from uncertain_objects.cli_errors import atomic_write_text
+
+    atomic_write_text(out / "report.md", markdown(summary, timings))
+    written = ["report.md"]
+    if any(s["progress_vs_oracle"] is not None for s in summary["settings"]):
+        pareto_plot(summary, out / "pareto.png")
+        written.append("pareto.png")
+    else:
+        (out / "pareto.png").unlink(missing_ok=True)
+    if conflict_plot(summary, out / "conflicts.png"):
+        written.append("conflicts.png")
+    else:
+        (out / "conflicts.png").unlink(missing_ok=True)
+    return written

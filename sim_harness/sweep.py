@@ -23,35 +23,39 @@ from dataclasses import replace
 from pathlib import Path
 
 from sim_harness.config import SimConfig, idm_peer, oracle_peer
-from sim_harness.episode import STAGES, run_episode
+from sim_harness.episode import KEY_COLUMNS, STAGES, run_episode
+from sim_harness.report import summarize, write_report
+from uncertain_objects.cli_errors import atomic_write_text
 
 BACKENDS = ("process", "ray")
-KEY_COLUMNS = ("perception", "hull", "p", "miscalibration", "seed")
 
 
 def build_settings(base: SimConfig, hulls: Sequence[str], ps: Sequence[float],
-                   miscalibrations: Sequence[float], peers: bool = True) -> list[SimConfig]:
-    """Settings of a sweep: hull methods x levels x miscalibrations, then the peers.
+                   miscalibrations: Sequence[float], peers: bool = True,
+                   latencies: Sequence[float] = (0.0,)) -> list[SimConfig]:
+    """Settings of a sweep: latencies x miscalibrations x hull methods x levels, then the
+    peers.
 
     ``median`` has no level and appears once per miscalibration; the peers (our planner
-    on oracle perception, highway-env's IDM ego) appear once each.
+    on oracle perception, highway-env's IDM ego; both without latency) appear once each.
     """
     out: list[SimConfig] = []
-    for m in miscalibrations:
-        noise = replace(base.noise, miscalibration=float(m))
-        for h in hulls:
-            for p in ([ps[0]] if h == "median" else ps):
-                out.append(replace(base, noise=noise, label="",
-                                   planner=replace(base.planner, hull=h, p=float(p))))
+    for lat in latencies:
+        for m in miscalibrations:
+            noise = replace(base.noise, miscalibration=float(m))
+            for h in hulls:
+                for p in ([ps[0]] if h == "median" else ps):
+                    out.append(replace(base, noise=noise, label="", latency_s=float(lat),
+                                       planner=replace(base.planner, hull=h, p=float(p))))
     if peers:
         out += [oracle_peer(base), idm_peer(base)]
     return out
 
 
-def _task(args: tuple[int, SimConfig, int]) -> tuple[int, int, dict, dict]:
+def _task(args: tuple[int, SimConfig, int]) -> tuple[int, int, dict, dict, list[dict]]:
     index, cfg, seed = args
     result = run_episode(cfg, seed)
-    return index, seed, result.row, result.timings
+    return index, seed, result.row, result.timings, [e.row() for e in result.events]
 
 
 def setting_key(cfg: SimConfig) -> str:
@@ -64,18 +68,19 @@ def setting_key(cfg: SimConfig) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def read_journal(path: Path) -> dict[tuple[str, int], tuple[dict, dict]]:
-    """Finished episodes of a journal: (setting key, seed) -> (row, timings).
+def read_journal(path: Path) -> dict[tuple[str, int], tuple[dict, dict, list[dict]]]:
+    """Finished episodes of a journal: (setting key, seed) -> (row, timings, events).
 
     A last line cut short by an interruption is skipped.
     """
-    done: dict[tuple[str, int], tuple[dict, dict]] = {}
+    done: dict[tuple[str, int], tuple[dict, dict, list[dict]]] = {}
     if not path.is_file():
         return done
     for line in path.read_text().splitlines():
         try:
             rec = json.loads(line)
-            done[(rec["key"], int(rec["seed"]))] = (rec["row"], rec["timings"])
+            done[(rec["key"], int(rec["seed"]))] = (rec["row"], rec["timings"],
+                                                    rec.get("events", []))
         except (ValueError, KeyError, TypeError):
             continue
     return done
@@ -92,7 +97,8 @@ def _ends_mid_line(path: Path) -> bool:
 
 def run_sweep(settings: Sequence[SimConfig], seeds: Sequence[int], backend: str = "process",
               workers: int = 1, progress: bool = True, ray_address: str | None = None,
-              journal: Path | None = None) -> tuple[list[dict], list[dict]]:
+              journal: Path | None = None, events: list | None = None
+              ) -> tuple[list[dict], list[dict]]:
     """Run every setting on every seed.
 
     Parameters
@@ -103,6 +109,8 @@ def run_sweep(settings: Sequence[SimConfig], seeds: Sequence[int], backend: str 
     workers : pool size for ``process``; CPUs of a local Ray.
     journal : a JSON-lines file; episodes already in it are not run again, and each
         finished episode is appended to it at once (None: no journal).
+    events : a list to extend with one dict per event met (the setting's key columns,
+        then the :class:`sim_harness.scenarios.Event` fields), in the rows' order.
 
     Returns
     -------
@@ -132,18 +140,30 @@ def run_sweep(settings: Sequence[SimConfig], seeds: Sequence[int], backend: str 
             for r in stream:
                 results.append(r)
                 fh.write(json.dumps({"key": keys[r[0]], "seed": r[1], "row": r[2],
-                                     "timings": r[3]}) + "\n")
+                                     "timings": r[3], "events": r[4]}) + "\n")
                 fh.flush()
     results.sort(key=lambda r: (r[0], r[1]))
     rows = [r[2] for r in results]
     timings = [{**{k: r[2][k] for k in KEY_COLUMNS}, **r[3]} for r in results]
+    if events is not None:
+        events.extend({**{k: r[2][k] for k in KEY_COLUMNS}, **e} for r in results
+                      for e in r[4])
     return rows, timings
 
 
 def _bar(total: int, progress: bool):
     from tqdm import tqdm
 
-    return tqdm(total=total, disable=not progress, unit="episode", dynamic_ncols=True)
+    # the total counts every setting's episodes, the oracle and IDM peers' included
+    return tqdm(total=total, disable=not progress, unit="episode", dynamic_ncols=True,
+                desc="episodes, all settings and peers")
+
+
+def _ignore_sigint() -> None:
+    """Pool workers leave Ctrl-C to the parent, which stops the sweep in one piece."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _run_pool(tasks, workers: int, progress: bool) -> Iterable:
@@ -157,10 +177,14 @@ def _run_pool(tasks, workers: int, progress: bool) -> Iterable:
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                   initializer=_ignore_sigint)
+        try:
             for fut in as_completed([pool.submit(_task, t) for t in tasks]):
                 yield fut.result()
                 bar.update()
+        finally:  # on Ctrl-C: drop the queued episodes, wait only for the running ones
+            pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _run_ray(tasks, workers: int, progress: bool, address: str | None) -> Iterable:
@@ -214,15 +238,17 @@ def rows_to_csv(rows: Sequence[dict]) -> str:
 
 
 def write_outputs(out: Path, rows: Sequence[dict], timings: Sequence[dict],
-                  report: bool = True) -> dict:
-    """Write episodes.csv, timings.csv, summary.json (and report.md, pareto.png)."""
-    from sim_harness.report import summarize, write_report
+                  report: bool = True, events: Sequence[dict] | None = None) -> dict:
+    """Write episodes.csv, timings.csv, summary.json (and report.md, pareto.png,
+    conflicts.png; events.csv, one row per event met, when ``events`` are given)."""
 
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "episodes.csv").write_text(rows_to_csv(rows))
-    (out / "timings.csv").write_text(rows_to_csv(timings))
+    out.mkdir(parents=True, exist_ok=True)  # each file whole or not at all
+    atomic_write_text(out / "episodes.csv", rows_to_csv(rows))
+    if events is not None:
+        atomic_write_text(out / "events.csv", rows_to_csv(events))
+    atomic_write_text(out / "timings.csv", rows_to_csv(timings))
     summary = summarize(rows)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2, sort_keys=True) + "\n")
     if report:
         write_report(out, summary, timings)
     return summary

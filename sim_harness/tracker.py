@@ -1,7 +1,8 @@
 """Constant-velocity Kalman tracker: pure predict/update/associate plus a thin wrapper.
 
-State per track: ``[x, y, vx, vy]`` in the road frame (DESIGN.md orientation) in
-[m, m, m/s, m/s], covariance (4, 4). Detections measure the position with their own
+State per track: ``[x, y, vx, vy]`` in the road frame (``docs/design.md``, frames) in
+[m, m, m/s, m/s], covariance (4, 4), under the constant-velocity model of
+:func:`uncertain_objects.prediction.transition`. Detections measure the position with their own
 reported (x, y) covariance as measurement noise; extents and heading are carried from
 the last associated detection with its covariance. The pure functions take batches
 (struct of arrays) and return new arrays; :class:`Tracker` keeps the arrays between
@@ -16,36 +17,16 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from sim_harness.config import TrackerConfig
+from uncertain_objects import UncertainBoxes
+from uncertain_objects.prediction import transition
 
 H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]])
-
-
-def cv_matrices(dt: float, process_noise: float) -> tuple[np.ndarray, np.ndarray]:
-    """Transition ``F`` and process noise ``Q`` of the constant-velocity model.
-
-    ``Q`` is that of a continuous white-noise acceleration of spectral density
-    ``process_noise`` [m^2/s^3] per axis (the model of ``uncertain_objects.predict``).
-
-    Parameters
-    ----------
-    dt : time step [s].
-    """
-    if not (dt >= 0):
-        raise ValueError(f"dt must be >= 0, got {dt!r}")
-    F = np.eye(4)
-    F[0, 2] = F[1, 3] = dt
-    q = process_noise
-    blk = q * np.array([[dt ** 3 / 3, dt ** 2 / 2], [dt ** 2 / 2, dt]])
-    Q = np.zeros((4, 4))
-    Q[np.ix_([0, 2], [0, 2])] = blk
-    Q[np.ix_([1, 3], [1, 3])] = blk
-    return F, Q
 
 
 def kf_predict(x: np.ndarray, P: np.ndarray, dt: float,
                process_noise: float) -> tuple[np.ndarray, np.ndarray]:
     """Predict states (N, 4) and covariances (N, 4, 4) ``dt`` seconds ahead."""
-    F, Q = cv_matrices(dt, process_noise)
+    F, Q = transition(dt, process_noise)
     return x @ F.T, F @ P @ F.T + Q
 
 
@@ -167,31 +148,32 @@ class Tracks:
     def concat(a: Tracks, b: Tracks) -> Tracks:
         return Tracks(*(np.concatenate([getattr(a, f), getattr(b, f)]) for f in _FIELDS))
 
-    def box_params(self) -> tuple[np.ndarray, np.ndarray]:
-        """Mean (T, 6) and covariance (T, 6, 6) of each track's box now.
-
-        The (x, y) block is the filter's; the shape block is the last detection's.
-        """
+    def boxes(self, frame: str = "road", origin=(0.0, 0.0)) -> UncertainBoxes:
+        """Each track's box now as UncertainBoxes: the filter's (x, y) block and
+        velocity (with its covariance), the last detection's shape block; ``ids`` are
+        the track ids."""
         n = len(self)
         mean = np.concatenate([self.x[:, :2], self.shape_mean], axis=1)
         cov = np.zeros((n, 6, 6))
         cov[:, :2, :2] = self.P[:, :2, :2]
         cov[:, 2:, 2:] = self.shape_cov
-        return mean, cov
+        return UncertainBoxes(mean, cov=cov, velocity=self.x[:, 2:],
+                              velocity_cov=self.P[:, 2:, 2:], ids=self.ids, frame=frame,
+                              origin=origin)
 
 
 _FIELDS = ("ids", "x", "P", "shape_mean", "shape_cov", "misses", "hits", "truth")
 
 
-def tracker_step(tracks: Tracks, det_mean: np.ndarray, det_cov: np.ndarray,
-                 det_truth: np.ndarray, dt: float, cfg: TrackerConfig,
+def tracker_step(tracks: Tracks, dets: UncertainBoxes, dt: float, cfg: TrackerConfig,
                  velocity_prior: np.ndarray, next_id: int) -> tuple[Tracks, int]:
     """One frame: predict, gate and associate, update, birth, death (pure).
 
     Parameters
     ----------
     tracks : the table after the previous frame.
-    det_mean : (D, 6) detections, det_cov : (D, 6, 6), det_truth : (D,) truth ids.
+    dets : the frame's detections (their ``ids``, the true objects behind them, are
+        carried into ``Tracks.truth`` for the metrics; -1 when absent).
     dt : time since the previous frame [s].
     velocity_prior : (2,) initial velocity of new tracks [m/s].
     next_id : the id the next new track gets.
@@ -200,6 +182,9 @@ def tracker_step(tracks: Tracks, det_mean: np.ndarray, det_cov: np.ndarray,
     -------
     tracks, next_id
     """
+    det_mean, det_cov = dets.mean, dets.cov
+    det_truth = (dets.ids if dets.ids is not None
+                 else np.full(len(dets), -1, dtype=np.int64))
     x, P = kf_predict(tracks.x, tracks.P, dt, cfg.process_noise)
     tr = Tracks(tracks.ids.copy(), x, P, tracks.shape_mean.copy(), tracks.shape_cov.copy(),
                 tracks.misses + 1, tracks.hits.copy(), tracks.truth.copy())
@@ -234,7 +219,7 @@ class Tracker:
     Examples
     --------
     >>> tracker = Tracker(TrackerConfig())
-    >>> tracks = tracker.step(np.zeros((0, 6)), np.zeros((0, 6, 6)), np.zeros(0, int), 0.2)
+    >>> tracks = tracker.step(UncertainBoxes(np.zeros((0, 6))), 0.2)
     >>> len(tracks)
     0
     """
@@ -245,18 +230,12 @@ class Tracker:
         self.next_id = 0
         self.velocity_prior = np.zeros(2)
 
-    def step(self, det_mean: np.ndarray, det_cov: np.ndarray, det_truth: np.ndarray,
-             dt: float) -> Tracks:
+    def step(self, dets: UncertainBoxes, dt: float) -> Tracks:
         """Advance by ``dt`` [s] and take one frame of detections; returns the tracks."""
-        det_mean = np.asarray(det_mean, dtype=np.float64).reshape(-1, 6)
-        det_cov = np.asarray(det_cov, dtype=np.float64).reshape(-1, 6, 6)
-        det_truth = np.asarray(det_truth, dtype=np.int64).reshape(-1)
-        if not (det_mean.shape[0] == det_cov.shape[0] == det_truth.shape[0]):
-            raise ValueError(f"detections disagree in length: mean {det_mean.shape}, "
-                             f"cov {det_cov.shape}, truth {det_truth.shape}")
-        self.tracks, self.next_id = tracker_step(self.tracks, det_mean, det_cov, det_truth,
-                                                 dt, self.cfg, self.velocity_prior,
-                                                 self.next_id)
+        if not isinstance(dets, UncertainBoxes):
+            raise ValueError(f"dets must be UncertainBoxes, got {type(dets).__name__}")
+        self.tracks, self.next_id = tracker_step(self.tracks, dets, dt, self.cfg,
+                                                 self.velocity_prior, self.next_id)
         return self.tracks
 
     def confirmed(self) -> Tracks:

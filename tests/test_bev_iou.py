@@ -97,7 +97,8 @@ def test_hand_cases(a, b, expected):
 
 def test_corners_counter_clockwise():
     c = bev_corners([[1.0, 1.0, 4.0, 2.0, np.pi / 2]])[0]
-    np.testing.assert_allclose(c, [[0.0, 3.0], [0.0, -1.0], [2.0, -1.0], [2.0, 3.0]],
+    # front-right first: heading +y, so the front is y = 3 and its right side x = 2
+    np.testing.assert_allclose(c, [[2.0, 3.0], [0.0, 3.0], [0.0, -1.0], [2.0, -1.0]],
                                atol=1e-12)
 
 

@@ -157,7 +157,7 @@ def test_json_round_trip_exact_and_empty():
     assert len(empty) == 0 and len(UncertainBoxes.from_json(empty.to_json())) == 0
     assert len(UncertainBoxes.from_list([])) == 0
     with pytest.raises(ValueError, match="version"):
-        UncertainBoxes.from_json(bs.to_json().replace('"version": 1', '"version": 99'))
+        UncertainBoxes.from_json(bs.to_json().replace('"version": 2', '"version": 99'))
 
 
 def test_frozen_and_read_only():

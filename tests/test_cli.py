@@ -57,3 +57,22 @@ def test_module_entry_point_runs():
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 0
     assert "hull-demo" in out.stdout
+
+
+def test_parse_errors_are_one_line_and_main_returns_their_code(capsys):
+    assert cli.main(["no-such-command"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "invalid choice: 'no-such-command'" in err
+    assert "(see 'uncertain-objects --help')" in err
+    assert cli.main(["--help"]) == 0
+    assert "--debug" in capsys.readouterr().out
+
+
+def test_errors_with_newlines_still_print_one_line(monkeypatch, capsys):
+    def run(_args):
+        raise ValueError("first line\nsecond line")
+
+    fake = cli.Command(name="fake", help="x", add_arguments=lambda p: None, run=run)
+    monkeypatch.setattr(cli, "discover_commands", lambda: {"fake": fake})
+    assert cli.main(["fake"]) == 2
+    assert capsys.readouterr().err == "uncertain-objects fake: error: first line second line\n"

@@ -153,3 +153,58 @@ def test_batch_as_polygons_matches_as_polygon():
     for p, q, good in zip(rows, polys, ok):
         if good:
             np.testing.assert_array_equal(q, as_polygon(p))
+
+
+def test_separation_ignores_the_direction_of_round_off_edges():
+    """A ring with a 1e-15 m edge pointing anywhere (as support polygons have where two
+    lines meet in one vertex): its normal must not separate an overlapping polygon.
+    Before: the edge's own offset stood for the polygon's extent, a gap of 0.6 m."""
+    from uncertain_objects.geometry import max_separation_many
+
+    sq = np.array([[0, 0], [1, 0], [1, -1e-15], [1, 1], [0, 1]], float)
+    ego = np.array([[0.2, 0.2], [0.4, 0.2], [0.4, 0.4], [0.2, 0.4]])
+    assert max_separation_many(sq[None], ego[None])[0] <= 0.0
+    assert max_separation_many(ego[None], sq[None])[0] <= 0.0
+
+
+def test_halfplane_separation_agrees_with_shapely():
+    """Gaps from half-planes (unit normals from the grid, not from vertex differences) and
+    vertices: positive only when apart, then at most the distance; exact for polygons."""
+    from uncertain_objects.geometry import halfplane_separation
+
+    rng = np.random.default_rng(25)
+    theta = 2 * np.pi * np.arange(16) / 16
+    normals = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    for _ in range(300):
+        centre = rng.uniform(-4, 4, 2)
+        axes = rng.uniform(0.0, 2.0, 2)  # zero axes: repeated vertices
+        h = np.sqrt((normals ** 2 * axes ** 2).sum(axis=1))
+        offsets = h + normals @ centre
+        c0, c1 = np.cos(theta), np.sin(theta)
+        c0n, c1n = np.roll(c0, -1), np.roll(c1, -1)
+        det = c0 * c1n - c1 * c0n
+        h1 = np.roll(offsets, -1)
+        verts = np.stack([(offsets * c1n - h1 * c1) / det, (c0 * h1 - c0n * offsets) / det], 1)
+        ego = random_convex(rng)
+        gap = halfplane_separation(ego[None], normals[None], offsets[None], verts[None])[0]
+        ring = convex_hull_points(verts) if axes.min() > 1e-9 else None
+        if ring is None:
+            continue
+        d = shapely.Polygon(ego).distance(shapely.Polygon(ring))
+        if gap > 1e-12:
+            assert d >= gap - 1e-9
+            assert d == pytest.approx(gap, abs=1e-9) or d > gap  # lower bound
+        else:
+            assert d <= 1e-9
+
+
+def test_meet_many_not_fooled_by_round_off_edges():
+    """meet_many (the checker's exact test) on a ring whose 1e-15 m edge points 100
+    degrees off its neighbours (its normal about -x): the ego overlapping the square must
+    still meet it."""
+    from uncertain_objects.geometry import meet_many
+
+    d = 1e-15 * np.array([np.cos(np.deg2rad(-100)), np.sin(np.deg2rad(-100))])
+    ring = np.array([[0, 0], [1, 0], [1 + d[0], d[1]], [1, 1], [0, 1]], float)
+    ego = np.array([[0.6, 0.2], [0.9, 0.2], [0.9, 0.4], [0.6, 0.4]])
+    assert meet_many(ring[None], ego[None])[0] and meet_many(ego[None], ring[None])[0]

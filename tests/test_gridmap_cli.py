@@ -24,7 +24,9 @@ def test_gridmap_command_writes_png(tmp_path, capsys):
     assert main(_args("000001", out, "--ground", "plane", "--free-space")) == 0
     data = out.read_bytes()
     assert data[:8] == PNG_MAGIC and len(data) > 50_000
-    assert "6 layers, 320x320 cells, 3 boxes" in capsys.readouterr().out
+    # the truck (x = 69 m) and the car (x = 58 m) lie beyond the map's 51.2 m
+    assert "6 layers, 320x320 cells, 1 boxes; 2 more labelled off the map" in \
+        capsys.readouterr().out
 
 
 def test_gridmap_command_ranges_and_errors(tmp_path, capsys):

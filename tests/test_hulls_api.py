@@ -64,7 +64,7 @@ def test_bad_options_and_boxes():
         confidence_hulls("boxes", 0.9)
 
 
-@pytest.mark.parametrize("method", ["joint", "paper", "sampled"])
+@pytest.mark.parametrize("method", ["joint", "paper", "sampled", "median"])
 def test_every_method_gives_valid_hulls(method):
     boxes = [CATALOGUE["from_pose_car"], CATALOGUE["huge_variance"],
              UncertainBox.from_pose(0, 0, 0, 4, 2)]

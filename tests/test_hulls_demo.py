@@ -25,4 +25,5 @@ def test_draw_writes_png_and_measures(tmp_path):
 
 def test_bad_level_is_reported(tmp_path, capsys):
     assert main(["hull-demo", "--out", str(tmp_path), "--p", "1.5"]) == 2
-    assert "p must lie in (0, 1)" in capsys.readouterr().err
+    assert "argument --p: must lie in (0, 1), got 1.5" in capsys.readouterr().err
+    assert not (tmp_path / "hulls.png").exists()  # refused before drawing

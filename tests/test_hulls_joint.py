@@ -168,10 +168,14 @@ def test_origin_holding_heading_is_rotation_complete():
 
 
 def test_huge_variance_finite():
+    # log-extent sd 100: l_u = e^331 m at p = 0.999, held as it is (never capped)
     box = UncertainBox([0, 0, 1, 0.5, 0, 1], var=[1e12, 1e12, 1e4, 1e4, 1e6, 1e6])
     for p in [0.5, 0.999]:
-        v = confidence_hull(box, p).vertices
-        assert np.isfinite(v).all() and confidence_hull(box, p).area > 0
+        h = confidence_hull(box, p)
+        assert np.isfinite(h.vertices).all() and h.area > 0
+        s = joint_sets(box.mean[None], box.cov[None], np.array([p]))
+        assert np.abs(h.vertices).max() >= 0.5 * s["l_u"][0]
+    assert s["l_u"][0] > 1e100
 
 
 def test_nesting():
@@ -188,7 +192,7 @@ def test_batch_equals_single_and_mixed_batch():
     batch = confidence_hulls(UncertainBoxes.from_list(boxes), 0.9)
     for b, h in zip(boxes, batch):
         np.testing.assert_allclose(confidence_hull(b, 0.9).vertices, h.vertices, atol=1e-12)
-    assert confidence_hulls(UncertainBoxes(np.zeros((0, 6))), 0.9) == []
+    assert len(confidence_hulls(UncertainBoxes(np.zeros((0, 6))), 0.9)) == 0
 
 
 def test_vertices_ccw_convex():
@@ -209,7 +213,10 @@ def test_hull_is_frame_equivariant():
         expect = confidence_hull(box, 0.9).vertices @ R.T + [tx, ty]
         d = np.linalg.norm(moved[:, None, :] - expect[None], axis=-1)
         assert len(moved) == len(expect), name
-        assert d.min(axis=1).max() < 1e-9 and d.min(axis=0).max() < 1e-9, name
+        # 1e-7 m: a heading covariance exactly singular in one frame (diagonal, error
+        # bound 0) is singular only to round-off in the other, whose hidden spread the
+        # wedge is charged for (heading_wedge.psd_factor_2x2), 2e-8 m here
+        assert d.min(axis=1).max() < 1e-7 and d.min(axis=0).max() < 1e-7, name
 
 
 # --- the fast vertex path against straightforward references -------------------------
@@ -354,3 +361,40 @@ def test_reflected_quarter_box_support_is_the_half():
                 _half_box_support(k, offset, delta, length, width),
                 rotating_box_support_grid(k, offset, delta, length, width, count=k // 2),
                 rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("weights", [(8, 1, 1), (1, 8, 1), (1, 1, 8), (1, 0.1, 3)])
+def test_any_split_of_the_level_holds(weights):
+    """The Gaussian correlation inequality holds for every split whose product is p:
+    uneven shares of log p among the groups keep the coverage."""
+    from uncertain_objects.hull_joint import joint_halfplanes
+    from uncertain_objects.support import points_in_convex
+
+    p, n = 0.9, 4000
+    for name in ["from_pose_car", "full_cov_cross_group", "heading_touches_origin"]:
+        box = CATALOGUE[name]
+        _, _, verts = joint_halfplanes(box.mean[None], box.cov[None], p, weights=weights)
+        feet = sample_footprints(box, n, rng=9)
+        cov = float(points_in_convex(verts[0], feet).all(axis=-1).mean())
+        assert cov >= p - three_se(p, n), (name, weights, cov)
+
+
+def test_area_split_never_larger_and_still_covers():
+    """The per-object split of p across the groups (``split="area"``): never more area
+    than the equal split (which is among its candidates), and, being a function of the
+    object alone, a coverage of at least p on fresh samples, checked where it moves
+    the split most (small extents, a pedestrian, correlated position)."""
+    for name in CATALOGUE_NAMES:
+        for p in (0.5, 0.95):
+            eq = confidence_hull(CATALOGUE[name], p)
+            ar = confidence_hull(CATALOGUE[name], p, split="area")
+            assert ar.area <= eq.area * (1 + 1e-9), (name, p)
+    n = 20_000
+    for name in ("tiny_extent", "from_pose_pedestrian", "correlated_xy", "mean_off_unit_circle"):
+        box = CATALOGUE[name]
+        fresh = sample_footprints(box, n, rng=99)
+        for p in (0.5, 0.9, 0.99):
+            cov = float(confidence_hull(box, p, split="area").contains(fresh).mean())
+            assert cov >= p - 3 * np.sqrt(p * (1 - p) / n), (name, p, cov)
+    with pytest.raises(ValueError, match="split"):
+        confidence_hull(CATALOGUE["from_pose_car"], 0.9, split="smallest")

@@ -1,16 +1,17 @@
-"""The sampled hull: tight coverage on fresh samples, nesting, the Clopper-Pearson count."""
+"""The sampled hull (PAC): tight coverage on fresh samples, nesting, no jumps, per-object
+random streams, the Clopper-Pearson count."""
 
 import numpy as np
 import pytest
-from catalogue import CATALOGUE, CATALOGUE_NAMES
+from catalogue import CATALOGUE, CATALOGUE_NAMES, DEGENERATE, DEGENERATE_NAMES
 from scipy.stats import binom
 
 from uncertain_objects.hull import confidence_hull
-from uncertain_objects.hull_sampled import required_count
+from uncertain_objects.hull_sampled import required_count, sample_count
 from uncertain_objects.sampling import sample_footprints
 
 N_FRESH = 20_000
-N_SELECT = 4000  # the method's default sample count
+DELTA = 0.05  # the method's default confidence parameter
 # A zero-variance object has one footprint: every level holds all of it, so its
 # coverage is 1, not within p + 0.02. Every other catalogue object has a continuous
 # footprint distribution, so the level can be tuned to p.
@@ -18,6 +19,13 @@ CANNOT_BE_TIGHT = {"zero_variance"}
 
 
 LEVELS = [0.5, 0.9, 0.95, 0.99]
+# Degenerate cases whose footprint distribution is defined only up to round-off: a heading
+# mean of 1e-9 against a spread of 1 across it, in a covariance singular to round-off,
+# whose hidden small spread (1e-8, the eigenvalues' round-off) decides on which side of
+# the origin the heading pair falls. Two exact samplers (eigh, SVD) disagree there, so a
+# sample-based level is tight only against its own sampler; the joint hull, which
+# charges that spread, covers either (test_degenerate_catalogue).
+SAMPLER_DEPENDENT = {"heading_mean_1e-9_tangential_rank1"}
 
 
 @pytest.fixture(scope="module")
@@ -37,10 +45,9 @@ def fresh_coverage():
 @pytest.mark.parametrize("p", LEVELS)
 def test_fresh_sample_coverage_is_tight(fresh_coverage, p):
     # per object: between p and p + 0.02, widened by 3 standard errors of the selection
-    # and fresh samples together (at p = 0.5 and n = 4000 the Clopper-Pearson margin
-    # alone is 0.013 and one selection sample's noise 0.008, so p + 0.02 holds on
-    # average rather than for every draw)
-    se = np.sqrt(p * (1 - p) * (1 / N_SELECT + 1 / N_FRESH))
+    # and fresh samples together (the default count puts the coverage in [p, p + 0.02]
+    # except with probability delta on either side)
+    se = np.sqrt(p * (1 - p) * (1 / sample_count(p, DELTA) + 1 / N_FRESH))
     excess = []
     for name in CATALOGUE_NAMES:
         cov = fresh_coverage[name, p]
@@ -56,8 +63,10 @@ def test_fresh_sample_coverage_is_tight(fresh_coverage, p):
 
 
 def test_sampled_nested_in_p_with_same_seed():
+    # nested at a fixed sample count (the default count depends on p)
     box = CATALOGUE["from_pose_car"]
-    hulls = [confidence_hull(box, p, method="sampled", rng=5) for p in [0.5, 0.8, 0.9, 0.99]]
+    hulls = [confidence_hull(box, p, method="sampled", rng=5, n_samples=4000)
+             for p in [0.5, 0.8, 0.9, 0.99]]
     levels = [h.level for h in hulls]
     assert levels == sorted(levels)
     for small, big in zip(hulls, hulls[1:]):
@@ -69,6 +78,26 @@ def test_sampled_tighter_than_joint():
     s = confidence_hull(box, 0.9, method="sampled")
     j = confidence_hull(box, 0.9)
     assert s.area < j.area and np.all(j.contains(s.vertices[:, None, :]))
+
+
+def test_sample_count_puts_coverage_in_the_window():
+    """At the default count, the coverage Beta(k, n - k + 1) of the member holding k of n
+    footprints is below p, and above p + 0.02, with probability <= delta each; one
+    count 10 % smaller breaks the upper side where p + 0.02 < 1 (the tail is not
+    monotone in n to the footprint: the bisection stops within 1 %)."""
+    from scipy.stats import beta as beta_dist
+
+    for p in (0.5, 0.9, 0.95, 0.99, 0.999):
+        n = sample_count(p, DELTA)
+        k = required_count(n, p, DELTA)
+        assert beta_dist.cdf(p, k, n - k + 1) <= DELTA + 1e-12
+        assert beta_dist.sf(p + 0.02, k, n - k + 1) <= DELTA
+        if p + 0.02 < 1:
+            m = int(n * 0.9)
+            km = required_count(m, p, DELTA)
+            assert beta_dist.sf(p + 0.02, km, m - km + 1) > DELTA, (p, n)
+    with pytest.raises(ValueError, match="width"):
+        sample_count(0.9, DELTA, 0.0)
 
 
 def test_required_count_against_binomial_tail():
@@ -87,3 +116,57 @@ def test_sampled_bad_options():
         confidence_hull(box, 0.9, method="sampled", delta=1.5)
     with pytest.raises(ValueError, match="n_samples"):
         confidence_hull(box, 0.9, method="sampled", n_samples=0)
+
+
+def test_sampled_family_has_no_jump():
+    """The joint family jumps from a +-pi/4 heading set to every rotation on this box
+    (20 x 1 m, wrapped heading std 0.6, corr(x, sin 2phi) = 0.5); the sampled family
+    interpolates across the jump. Before: 0.974 at p = 0.8 and at p = 0.9."""
+    box = DEGENERATE["sampled_jump"]
+    fresh = sample_footprints(box, N_FRESH, rng=778)
+    covs = []
+    for p in np.arange(0.80, 0.955, 0.01):
+        cov = float(confidence_hull(box, p, method="sampled", rng=3).contains(fresh).mean())
+        se = np.sqrt(p * (1 - p) * (1 / sample_count(p, DELTA) + 1 / N_FRESH))
+        assert p - 3 * se <= cov <= p + 0.02 + 3 * se, (p, cov)
+        covs.append(cov)
+    # continuous and monotone: each step of 0.01 in p moves the coverage by about 0.01
+    steps = np.diff(covs)
+    assert (steps >= -1e-12).all() and steps.max() <= 0.01 + 0.02, steps
+
+
+def test_sampled_batch_equals_single():
+    """Each object draws from its own stream: alone or in a batch, the same hull."""
+    from uncertain_objects.hull import confidence_hulls
+
+    boxes = [CATALOGUE[n] for n in ("from_pose_car", "correlated_xy", "singular_heading")]
+    batch = confidence_hulls(boxes, 0.9, method="sampled", rng=4)
+    for i, box in enumerate(boxes):
+        alone = confidence_hull(box, 0.9, method="sampled", rng=4)
+        np.testing.assert_allclose(batch[i].vertices, alone.vertices, rtol=0, atol=1e-9)
+        assert batch[i].level == pytest.approx(alone.level, rel=1e-12)
+    swapped = confidence_hulls(boxes[::-1], 0.9, method="sampled", rng=4)
+    np.testing.assert_allclose(swapped[2].vertices, batch[0].vertices, rtol=0, atol=1e-9)
+    other = confidence_hull(boxes[0], 0.9, method="sampled", rng=5)
+    assert other.level != batch[0].level  # the seed matters
+
+
+@pytest.mark.parametrize("name", DEGENERATE_NAMES)
+def test_sampled_tight_on_the_degenerate_catalogue(name):
+    """Coverage in [p, p + 0.02] (widened by 3 SE of selection and test samples) at
+    p = 0.9 on every degenerate case, extents near float range and levels spanning 40
+    orders of magnitude included; an independent sampler and shapely decide."""
+    from test_degenerate_catalogue import own_corners, shapely_inside
+
+    p, n_test = 0.9, 8000
+    box = DEGENERATE[name]
+    hull = confidence_hull(box, p, method="sampled", rng=1)
+    if name in SAMPLER_DEPENDENT:  # the library's own sampler is the reference there
+        corners = sample_footprints(box, n_test, rng=5)
+    else:
+        corners = own_corners(box, n_test, seed=5)
+    cov = float(shapely_inside(hull.vertices, corners, box.mean[:2]).mean())
+    se = np.sqrt(p * (1 - p) * (1 / sample_count(p, DELTA) + 1 / n_test))
+    assert p - 3 * se <= cov, (name, cov)
+    if name not in SAMPLER_DEPENDENT:  # there, the headings sit in two atoms 1e-9 inside
+        assert cov <= p + 0.02 + 3 * se, (name, cov)  # +-pi/2: all or nothing, not tight

@@ -130,8 +130,10 @@ def test_half_width_matches_bisection_reference(seed):
     phi_c, delta = wedge_half_width(m, S, q)
     ref_c, ref_d = _reference_half_width(m, S, q)
     np.testing.assert_array_equal(phi_c, ref_c)
-    # the same grid point, up to round-off of the mass moving it by one
-    assert np.abs(delta - ref_d).max() <= 0.5 * _STEP * 1.001
+    # the same grid point, up to round-off of the mass moving it by one below; above,
+    # the charged error bound may move it a few points (never below the reference's)
+    assert (ref_d - delta).max() <= 0.5 * _STEP * 1.001
+    assert (delta - ref_d).max() <= 8 * _STEP
     full = delta == 0.5 * np.pi
     mass = _reference_mass(m, S, 2 * phi_c, 2 * delta)
     assert (full | (mass >= 1 - q - 1e-14)).all()
@@ -146,30 +148,72 @@ def test_mass_bounds_without_owens_t():
 
     m, S, _ = _random_heading_pairs(7, 500)
     r = np.hypot(m[:, 0], m[:, 1])
-    _, _, srr, stt, srt = _rotate(m, S, np.arctan2(m[:, 1], m[:, 0]))
+    _, _, lr, lt, _ = _rotate(m, S, np.arctan2(m[:, 1], m[:, 0]))
     z = np.zeros(len(m))
     x = np.random.default_rng(7).uniform(1e-6, 0.5 * np.pi, len(m))
-    h1, h2, _, _ = _half_plane_stats(r, z, srr, stt, srt, -1e-12 * r, x)
+    h1, h2, _, _, _ = _half_plane_stats(r, z, lr, lt, -1e-12 * r, x)
     low = 1 - ndtr(-h1) - ndtr(-h2)
     with np.errstate(divide="ignore", invalid="ignore"):
-        over = np.nan_to_num(ndtr(-r / np.sqrt(srr)), nan=1.0)
-    exact = _mass(r, z, srr, stt, srt, -1e-12 * r, x)
+        over = np.nan_to_num(ndtr(-r / np.sqrt(np.einsum("ni,ni->n", lr, lr))), nan=1.0)
+    exact = _mass(r, z, lr, lt, -1e-12 * r, x)
     assert (low <= exact + 1e-15).all() and (exact <= low + over + 1e-15).all()
 
 
-def test_zero_half_width_has_zero_mass():
-    # the solver's single-heading shortcut: with tangential variance the mass at
-    # half-width 0 is exactly 0, so only objects without it are evaluated there
-    m, S, _ = _random_heading_pairs(3, 200)
-    tc = np.arctan2(m[:, 1], m[:, 0])
+def test_zero_half_width_mass():
+    # half-width 0 is a single heading: mass 0 with tangential spread, P(v_r >= 0)
+    # without it (two half-planes through the origin meet in a line there, not a ray)
+    from scipy.special import ndtr
+
     from uncertain_objects.heading_wedge import _mass, _rotate
 
-    _, _, srr, stt, srt = _rotate(m, S, tc)
-    r = np.hypot(m[:, 0], m[:, 1])
+    m, S, _ = _random_heading_pairs(3, 200)
+    # radial-only covariances (the factor's tangential row exactly 0) on the first 20
+    m[:20] = np.stack([np.linspace(1e-3, 0.7, 20), np.zeros(20)], 1)
+    S[:20] = 0.0
+    S[:20, 0, 0] = np.linspace(0.01, 2.0, 20)
+    tc = np.arctan2(m[:, 1], m[:, 0])
+    mr, mt, lr, lt, dl = _rotate(m, S, tc)
     z = np.zeros(len(m))
-    mass0 = _mass(r, z, srr, stt, srt, -1e-12 * r, z)
-    assert (mass0[stt > 1e-200] == 0.0).all()
-    assert (mass0[stt <= 0] == 1.0).all()
+    mass0 = _mass(mr, z, lr, lt, -1e-12 * np.abs(mr), z, dl)
+    flat = (lt == 0).all(axis=1)
+    assert flat[:20].all() and not flat[20:].any()
+    np.testing.assert_allclose(mass0[:20], ndtr(np.abs(m[:20, 0]) / np.sqrt(S[:20, 0, 0])),
+                               rtol=1e-12)
+    assert (mass0[20:] == 0.0).all()
+
+
+def test_bivariate_cdf_against_mpmath_at_the_hard_points():
+    """Owen's T form against mpmath's quadrature of the defining integral: h = k = 0
+    (1/4 + asin(rho) / (2 pi)), tiny h and k of either sign, rho near +-1, big |h|; the
+    error stays inside the budget CDF_ERROR (plus the closed form's charge near +-1)."""
+    import mpmath as mp
+
+    from uncertain_objects.heading_wedge import CDF_ERROR, orthant_with_error
+
+    mp.mp.dps = 30
+
+    def ref(h, k, rho):
+        if rho in (1.0, -1.0):
+            return mp.ncdf(min(h, k)) if rho > 0 else max(mp.mpf(0), mp.ncdf(h) + mp.ncdf(k) - 1)
+        sq = mp.sqrt(1 - mp.mpf(rho) ** 2)
+        f = lambda x: mp.npdf(x) * mp.ncdf((k - rho * x) / sq)  # noqa: E731
+        x0 = k / rho if rho else mp.mpf(0)  # where the inner CDF jumps (width sq)
+        cuts = sorted({min(h, c) for c in (mp.mpf(0), x0 - 20 * sq, x0, x0 + 20 * sq)})
+        return mp.quad(f, [-mp.inf] + cuts + [h])
+
+    pts = [(0.0, 0.0, r) for r in (-0.999, -0.5, 0.0, 0.5, 0.999)]
+    pts += [(1e-200, -1e-200, 0.3), (-1e-200, 1e-200, -0.3), (1e-8, 1e-8, 0.7),
+            (0.0, -1.0, 0.2), (-1.0, 0.0, 0.2), (0.0, 2.0, -0.6), (2.0, 0.3, 1.0 - 1e-9),
+            (0.4, 0.4, 1.0 - 1e-14), (0.4, -0.4, -1.0 + 1e-14), (-6.0, 5.0, 0.3),
+            (8.0, 8.0, -0.9), (1.3, -2.1, 1.0), (0.5, 0.5, -1.0)]
+    for h, k, rho in pts:
+        got, err = orthant_with_error(np.array([h]), np.array([k]), np.array([rho]))
+        exact = float(ref(mp.mpf(h), mp.mpf(k), rho))
+        assert abs(float(got[0]) - exact) <= err[0], (h, k, rho, got, exact, err)
+        if abs(rho) < 1 - 1e-13:
+            assert err[0] == CDF_ERROR
+    assert orthant_with_error(np.zeros(1), np.zeros(1), np.full(1, 0.5))[0][0] == (
+        pytest.approx(1 / 3, abs=1e-15))
 
 
 def test_half_width_nested_in_level_against_reference():

@@ -190,7 +190,8 @@ def test_anchorwise_agrees_with_the_pure_moments():
     from detector.model.dropout import set_mc_dropout
 
     model = _model("l1_dropout")
-    st = InferenceSettings(score_threshold=0.0, nms_iou=1.0, mc_prune_score=0.0)
+    st = InferenceSettings(score_threshold=0.0, nms_iou=1.0, mc_prune_score=0.0,
+                           per_class=False)
     torch.manual_seed(11)
     det = run_inference(model, _grid(), GEO, 5, "anchorwise", st)
     # the same stages by hand, same random stream

@@ -179,7 +179,7 @@ def test_dataset(tmp_path):
         KittiDataset(root, "broken")[0]
 
 
-def test_dataset_drops_nonfinite_points(tmp_path, caplog):
+def test_dataset_rejects_nonfinite_points(tmp_path):
     root = tmp_path / "k"
     pts = read_velodyne(TRAIN / "velodyne" / "000000.bin").copy()
     pts[[5, 17], 0] = np.nan
@@ -189,7 +189,7 @@ def test_dataset_drops_nonfinite_points(tmp_path, caplog):
     (root / "training" / "calib" / "000000.txt").write_bytes(
         (TRAIN / "calib" / "000000.txt").read_bytes())
     write_imageset(root, "test", ["000000"])
-    with caplog.at_level("WARNING"):
-        frame = KittiDataset(root, "test")[0]
-    assert frame.points.shape == (len(pts) - 3, 4)
-    assert "dropped 3 of" in caplog.text
+    # a corrupt scan is an error in every reader alike (detect, gridmap, train, ...)
+    with pytest.raises(ValueError, match=r"000000\.bin: 3 of \d+ points hold NaN or inf "
+                       r"\(first at point 5\)"):
+        KittiDataset(root, "test")[0]

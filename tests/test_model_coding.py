@@ -15,7 +15,7 @@ from detector.model.box_coding import (
     params_to_boxes,
 )
 from detector.model.roi_pool import rotated_roi_pool
-from detector.targets import assign_anchors, assign_rois
+from detector.model.targets import assign_anchors, assign_rois
 
 torch.set_num_threads(1)
 PROP = torch.tensor([[10.0, 5.0, 4.0, 2.0, math.pi / 2]], dtype=torch.float64)

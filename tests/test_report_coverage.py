@@ -28,7 +28,7 @@ def test_sampled_hulls_reach_nominal_on_right_variances():
                       max_mc=n)
     t = r["table"]
     cov_s = t["sampled"]["0.9"]["all"]["coverage"]
-    # sampled picks the level with confidence 1 - delta over 4000 samples: at most ~1
+    # sampled picks the level with confidence 1 - delta over its default count: at most ~1
     # point above nominal, plus sampling error of n objects
     assert 0.9 - 3 * _se(0.9, n) <= cov_s <= 0.9 + 3 * _se(0.9, n) + 0.02
     assert t["joint"]["0.9"]["all"]["coverage"] >= 0.9 - 3 * _se(0.9, n)

@@ -8,6 +8,7 @@ import pytest
 from sim_harness.calibrate import fit_calibration
 from sim_harness.config import EnvConfig, default_config
 from sim_harness.episode import run_episode
+from uncertain_objects import UncertainBoxes
 
 
 @pytest.mark.parametrize("miscal", [1.0, 2.0])
@@ -17,13 +18,29 @@ def test_variance_scale_is_the_squared_miscalibration(miscal):
                   noise=replace(base.noise, miscalibration=miscal),
                   planner=replace(base.planner, hull="calibrated", p=0.9))
     cal = fit_calibration(cfg, frames=40)
-    fit = cal.calibrator.for_label("Car")
+    fit = cal.for_label("Car")
     # position group: real variance over reported variance = miscal^2, within 3 SE
     assert abs(fit.scales[0] - miscal ** 2) < 3 * fit.scale_se[0] + 0.05 * miscal ** 2
-    assert 0.0 < cal.level < 1.0
+    assert 0.0 < cal.level(0.9, "Car") < 1.0
+    assert cal.distance_bins == (20.0, 40.0)
     mean = np.array([[10.0, 0.0, np.log(5.0), np.log(2.0), 0.0, 1.0]])
     cov = np.diag([0.01, 0.01, 0.001, 0.001, 0.001, 0.001])[None]
-    np.testing.assert_allclose(cal.apply(mean, cov)[0, 0, 0], 0.01 * fit.scales[0])
+    np.testing.assert_allclose(cal.apply(UncertainBoxes(mean, cov=cov)).cov[0, 0, 0],
+                               0.01 * fit.scales[0])
+
+
+def test_calibrated_levels_use_the_sensor_origin_the_boxes_carry():
+    """Boxes far down the road but near the ego (their sensor origin) get the near bin's
+    level, the same as the same boxes in the ego-centred frame."""
+    base = default_config()
+    cfg = replace(base, env=EnvConfig(vehicles=10, duration=10.0),
+                  planner=replace(base.planner, hull="calibrated", p=0.9))
+    cal = fit_calibration(cfg, frames=40)
+    near = UncertainBoxes.from_poses([10.0, 50.0], [0.0, 0.0], 0.0, 5.0, 2.0, std_x=0.3,
+                                     std_y=0.3)
+    road = near.transform((200.0, -4.0, 0.0), frame="road")
+    np.testing.assert_array_equal(cal.levels(road, 0.9), cal.levels(near, 0.9))
+    assert cal.levels(near, 0.9)[0] == cal.level(0.9, "Car", 10.0)
 
 
 def test_calibrated_episode_runs_and_reports_nominal_p():

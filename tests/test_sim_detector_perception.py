@@ -29,16 +29,17 @@ def test_finds_cars_ahead_and_behind_in_the_road_frame(ego_yaw):
     perception = make_perception(cfg)
     sc = _scene(ego_yaw)
     d = perception.detect(sc, np.random.default_rng(0))
-    found = set(d.truth[d.truth >= 0].tolist())
+    found = set(d.ids[d.ids >= 0].tolist())
     assert {7, 11, 5} <= found  # within 16 m, in front, behind and beside
     for vid, xy in zip(sc.ids, sc.xy):
-        k = np.flatnonzero(d.truth == vid)
+        k = np.flatnonzero(d.ids == vid)
         if k.size:  # matched ones lie where the car is, in the road frame
             assert np.hypot(*(d.mean[k[0], :2] - xy)) < 1.0
             yaw = 0.5 * np.arctan2(d.mean[k[0], 4], d.mean[k[0], 5])
             assert abs(np.sin(yaw)) < 0.15  # road-aligned, whatever the ego's yaw
     assert d.cov.shape == (len(d), 6, 6)
     assert np.all(np.linalg.eigvalsh(d.cov) > -1e-9)
+    assert d.frame == "road" and np.allclose(d.origin, sc.ego[:2])  # the sensor is the ego
     assert set(perception.timings) == {"scan", "gridmap", "detector"}
 
 

@@ -74,7 +74,7 @@ def test_positive_steering_turns_left_and_rollout_is_driven_exactly(adapter):
         err = max(err, float(np.abs(scene.ego - ro.states[0, k + 1]).max()))
     assert err < 1e-9  # the checked trajectory is the driven one
     if target_lane > ro.states[0, 0, 1]:
-        # left in DESIGN.md's frame is +y here and -y in highway-env's
+        # left in the road frame of docs/design.md is +y here and -y in highway-env's
         assert ro.states[0, -1, 1] > ro.states[0, 0, 1] + 2.0
         assert adapter.vehicle.position[1] < -ro.states[0, 0, 1] - 2.0
 

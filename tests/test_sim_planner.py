@@ -5,16 +5,10 @@ import pytest
 import shapely
 
 from sim_harness.config import EnvConfig, PlannerConfig
-from sim_harness.hulls import (
-    HullUnavailable,
-    contains_points,
-    convex_hulls,
-    hull_vertices,
-    polygon_area,
-)
-from sim_harness.perception import pose_params
 from sim_harness.planner import Planner
 from sim_harness.speed_qp import NO_GAP, SpeedQP
+from uncertain_objects import Hulls, UncertainBoxes
+from uncertain_objects.polygons import convex_hulls
 
 LANES = np.array([0.0, -4.0, -8.0])
 
@@ -46,37 +40,36 @@ def test_qp_respects_the_gap():
 
 def test_convex_hulls_ccw_and_area():
     sq = np.array([[0, 0], [2, 0], [2, 1], [0, 1], [1, 0.5]], float)
-    (h,) = convex_hulls([sq])
-    assert len(h) == 4 and polygon_area([h])[0] == pytest.approx(2.0)
-    x, y = h[:, 0], h[:, 1]
-    assert np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)) > 0  # CCW
-    assert contains_points(h, np.array([[1.0, 0.5], [2.0, 1.0]]))
-    assert not contains_points(h, np.array([[2.1, 0.5]]))
-    (pt,) = convex_hulls([np.zeros((3, 2))])  # degenerate: padded
-    assert polygon_area([pt])[0] > 0
+    verts, counts = convex_hulls([sq])
+    assert counts.tolist() == [4]
+    h = Hulls(verts, counts, p=0.5, method="joint")
+    assert h.area[0] == pytest.approx(2.0)  # positive: counter-clockwise
+    assert h.contains(np.array([[[1.0, 0.5], [2.0, 1.0]]])).tolist() == [True]
+    assert h.contains(np.array([[[2.1, 0.5]]])).tolist() == [False]
+    verts, counts = convex_hulls([np.zeros((3, 2))])  # degenerate: a small square
+    assert Hulls(verts, counts, p=0.5, method="joint").area[0] > 0
 
 
-def test_median_hull_is_the_box_and_calibrated_is_refused():
-    m, c = pose_params(np.array([10.0]), np.array([1.0]), np.array([0.0]), np.array([4.0]),
-                       np.array([2.0]))
-    (v,) = hull_vertices(m, c, "median", 0.95)
-    assert shapely.Polygon(v).equals(shapely.box(8.0, 0.0, 12.0, 2.0))
-    with pytest.raises(HullUnavailable, match="calibrat"):
-        hull_vertices(m, c, "calibrated", 0.95)  # resolved to joint before planning
+def _boxes(x, y, std=0.0, length=5.0):
+    n = len(x)
+    return UncertainBoxes.from_poses(x, y, np.zeros(n), length, 2.0, std_x=std, std_y=std,
+                                     std_yaw=0.01 if std else 0.0,
+                                     std_log_length=0.02 if std else 0.0,
+                                     std_log_width=0.02 if std else 0.0, frame="road")
+
+
+def test_median_hull_is_the_box_and_calibrated_needs_a_calibrator():
+    planner = Planner(PlannerConfig(hull="median", p=0.95), EnvConfig())
+    (h,) = planner.hulls(_boxes([10.0], [1.0], length=4.0))
+    assert shapely.Polygon(h.vertices).equals(shapely.box(8.0, 0.0, 12.0, 2.0))
+    with pytest.raises(ValueError, match="calibrator"):
+        Planner(PlannerConfig(hull="calibrated", p=0.95), EnvConfig())
 
 
 def _predictions(planner, xy, v, std=0.0):
     """Predicted boxes at the check times of objects at xy moving at velocity v."""
-    t = planner.check_times
-    n = len(xy)
-    means, covs = [], []
-    for tj in t:
-        p = xy + tj * v
-        m, c = pose_params(p[:, 0], p[:, 1], np.zeros(n), np.full(n, 5.0), np.full(n, 2.0),
-                           std, 0.01 if std else 0.0, 0.02 if std else 0.0)
-        means.append(m)
-        covs.append(c)
-    return np.stack(means), np.stack(covs)
+    return [_boxes((xy + tj * v)[:, 0], (xy + tj * v)[:, 1], std)
+            for tj in planner.check_times]
 
 
 @pytest.fixture(scope="module")
@@ -86,8 +79,8 @@ def planner():
 
 def test_empty_road_keeps_lane_and_speeds_up(planner):
     ego = np.array([0.0, -4.0, 0.0, 20.0])
-    pm, pc = np.zeros((planner.J + 1, 0, 6)), np.zeros((planner.J + 1, 0, 6, 6))
-    plan = planner.plan(ego, 5.0, 2.0, LANES, pm, pc)
+    none = [UncertainBoxes(np.zeros((0, 6)), frame="road")] * (planner.J + 1)
+    plan = planner.plan(ego, 5.0, 2.0, LANES, none)
     assert plan.kind in ("smoothed", "candidate") and plan.lane == 1
     assert plan.states[-1, 3] > 20.0 and abs(plan.states[-1, 1] + 4.0) < 0.1
 
@@ -101,8 +94,8 @@ def test_slow_car_ahead_is_avoided(planner):
     ego = np.array([0.0, -4.0, 0.0, 25.0])
     xy = np.array([[50.0, -4.0]])  # 45 m bumper gap, closing at 15 m/s
     vel = np.array([[10.0, 0.0]])
-    pm, pc = _predictions(planner, xy, vel, std=0.3)
-    plan = planner.plan(ego, 5.0, 2.0, LANES, pm, pc)
+    preds = _predictions(planner, xy, vel, std=0.3)
+    plan = planner.plan(ego, 5.0, 2.0, LANES, preds)
     assert plan.kind != "emergency"
     assert plan.blocked.any()  # keeping lane and speed is blocked
     assert 0.0 <= plan.risk < 0.05  # risk_bound scored the chosen candidate
@@ -116,8 +109,8 @@ def test_slow_car_ahead_is_avoided(planner):
 def test_all_lanes_blocked_means_emergency_braking(planner):
     ego = np.array([0.0, -4.0, 0.0, 25.0])
     xy = np.array([[12.0, 0.0], [12.0, -4.0], [12.0, -8.0]])  # a stopped wall of cars
-    pm, pc = _predictions(planner, xy, np.zeros((3, 2)), std=0.2)
-    plan = planner.plan(ego, 5.0, 2.0, LANES, pm, pc)
+    preds = _predictions(planner, xy, np.zeros((3, 2)), std=0.2)
+    plan = planner.plan(ego, 5.0, 2.0, LANES, preds)
     assert plan.kind == "emergency" and plan.blocked.all()
     assert plan.controls[0, 0] == pytest.approx(-5.0)
 
@@ -125,11 +118,11 @@ def test_all_lanes_blocked_means_emergency_braking(planner):
 def test_blocked_share_compares_with_the_truth(planner):
     ego = np.array([0.0, -4.0, 0.0, 25.0])
     xy = np.array([[20.0, 0.0]])  # a car in the left lane, reported very uncertain
-    pm, pc = _predictions(planner, xy, np.array([[25.0, 0.0]]), std=3.0)
+    preds = _predictions(planner, xy, np.array([[25.0, 0.0]]), std=3.0)
     from uncertain_objects.boxes import box_corners
     t = planner.check_times
     truth = box_corners((20.0 + 25.0 * t)[:, None], np.zeros((t.size, 1)), 0.0, 5.0, 2.0)
-    plan = planner.plan(ego, 5.0, 2.0, LANES, pm, pc, true_corners=truth)
+    plan = planner.plan(ego, 5.0, 2.0, LANES, preds, true_corners=truth)
     assert plan.blocked_true is not None
     assert plan.blocked.sum() > plan.blocked_true.sum() and plan.hull_blocked_only
     assert not np.any(plan.blocked_true & ~plan.blocked)  # hulls hold the truth here

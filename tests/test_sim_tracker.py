@@ -5,27 +5,32 @@ import pytest
 from scipy.stats import chi2
 
 from sim_harness.config import TrackerConfig
-from sim_harness.forecast import predict_states, predict_tracks
+from sim_harness.forecast import predict_tracks
 from sim_harness.tracker import (
     Tracker,
     Tracks,
     associate,
-    cv_matrices,
     kf_predict,
     kf_update,
     mahalanobis2,
     tracker_step,
 )
+from uncertain_objects import UncertainBoxes
+from uncertain_objects.prediction import transition
 
 
-def _det(xy, var=0.04):
+def _det(xy, var=0.04, ids=None):
     xy = np.atleast_2d(np.asarray(xy, dtype=float))
     n = len(xy)
     mean = np.column_stack([xy, np.full(n, np.log(5.0)), np.full(n, np.log(2.0)),
                             np.zeros(n), np.ones(n)])
     cov = np.zeros((n, 6, 6))
     cov[:, 0, 0] = cov[:, 1, 1] = var
-    return mean, cov
+    return UncertainBoxes(mean, cov=cov, ids=np.zeros(n, int) if ids is None else ids,
+                          frame="road")
+
+
+NONE = UncertainBoxes(np.zeros((0, 6)), ids=np.zeros(0, int), frame="road")
 
 
 def test_predict_by_hand():
@@ -37,11 +42,11 @@ def test_predict_by_hand():
     assert Pn[0, 0, 0] == pytest.approx(2.0 + 0.25 / 3)
     assert Pn[0, 0, 2] == pytest.approx(0.5 * 4 + 2.0 * 0.25 / 2)
     assert Pn[0, 2, 2] == pytest.approx(4.0 + 2.0 * 0.5)
-    F, Q = cv_matrices(0.0, 3.0)
+    F, Q = transition(0.0, 3.0)
     np.testing.assert_array_equal(F, np.eye(4))
     np.testing.assert_array_equal(Q, np.zeros((4, 4)))
     with pytest.raises(ValueError, match="dt"):
-        cv_matrices(-1.0, 1.0)
+        kf_predict(x, P, -1.0, 1.0)
 
 
 def test_update_by_hand():
@@ -75,27 +80,26 @@ def test_pure_and_stateful_agree():
         pts = np.array([[20.0 + 5 * k, 0.0], [40.0 + 4 * k, -4.0]]) + 0.1 * rng.normal(size=(2, 2))
         if k == 3:
             pts = pts[:1]
-        frames.append(_det(pts))
+        frames.append(_det(pts, ids=np.arange(len(pts))))
     prior = np.array([22.0, 0.0])  # new tracks start at about the traffic's speed
     tr = Tracker(cfg)
     tr.velocity_prior = prior
     tracks, next_id = Tracks(), 0
-    for k, (m, c) in enumerate(frames):
+    for k, d in enumerate(frames):
         dt = 0.0 if k == 0 else 0.2
-        truth = np.arange(len(m))
-        a = tr.step(m, c, truth, dt)
-        tracks, next_id = tracker_step(tracks, m, c, truth, dt, cfg, prior, next_id)
-        for f in ("ids", "x", "P", "misses", "hits"):
+        a = tr.step(d, dt)
+        tracks, next_id = tracker_step(tracks, d, dt, cfg, prior, next_id)
+        for f in ("ids", "x", "P", "misses", "hits", "truth"):
             np.testing.assert_array_equal(getattr(a, f), getattr(tracks, f))
     assert len(tracks) == 2 and tracks.hits.tolist() == [8, 7]
 
 
 def test_pure_step_does_not_modify_its_input():
     cfg = TrackerConfig()
-    m, c = _det([[0.0, 0.0]])
-    t1, n = tracker_step(Tracks(), m, c, np.zeros(1, int), 0.0, cfg, np.zeros(2), 0)
+    d = _det([[0.0, 0.0]])
+    t1, n = tracker_step(Tracks(), d, 0.0, cfg, np.zeros(2), 0)
     snapshot = {f: getattr(t1, f).copy() for f in ("x", "P", "hits", "misses")}
-    tracker_step(t1, m + 0.1, c, np.zeros(1, int), 0.2, cfg, np.zeros(2), n)
+    tracker_step(t1, _det([[0.1, 0.1]]), 0.2, cfg, np.zeros(2), n)
     for f, v in snapshot.items():
         np.testing.assert_array_equal(getattr(t1, f), v)
 
@@ -103,15 +107,15 @@ def test_pure_step_does_not_modify_its_input():
 def test_birth_and_death():
     cfg = TrackerConfig(max_misses=2)
     tr = Tracker(cfg)
-    m, c = _det([[0.0, 0.0]])
-    tr.step(m, c, np.zeros(1, int), 0.0)
+    d = _det([[0.0, 0.0]])
+    tr.step(d, 0.0)
     for _ in range(2):
-        assert len(tr.step(np.zeros((0, 6)), np.zeros((0, 6, 6)), np.zeros(0, int), 0.2)) == 1
-    assert len(tr.step(np.zeros((0, 6)), np.zeros((0, 6, 6)), np.zeros(0, int), 0.2)) == 0
-    tr.step(m, c, np.zeros(1, int), 0.2)
+        assert len(tr.step(NONE, 0.2)) == 1
+    assert len(tr.step(NONE, 0.2)) == 0
+    tr.step(d, 0.2)
     assert tr.tracks.ids.tolist() == [1]  # ids are never reused
-    with pytest.raises(ValueError, match="disagree"):
-        tr.step(m, c, np.zeros(2, int), 0.2)
+    with pytest.raises(ValueError, match="UncertainBoxes"):
+        tr.step(d.mean, 0.2)
 
 
 def test_nees_is_consistent():
@@ -119,7 +123,7 @@ def test_nees_is_consistent():
     q, r, dt = 0.5, 0.25, 0.2
     cfg = TrackerConfig(process_noise=q, birth_speed_std=5.0)
     rng = np.random.default_rng(11)
-    F, Q = cv_matrices(dt, q)
+    F, Q = transition(dt, q)
     L = np.linalg.cholesky(Q)
     nees = []
     for _ in range(40):
@@ -130,8 +134,7 @@ def test_nees_is_consistent():
             if k:
                 x = F @ x + L @ rng.normal(size=4)
             z = x[:2] + np.sqrt(r) * rng.normal(size=2)
-            m, c = _det(z[None], var=r)
-            t = tr.step(m, c, np.zeros(1, int), 0.0 if k == 0 else dt)
+            t = tr.step(_det(z[None], var=r), 0.0 if k == 0 else dt)
             if k >= 10:
                 e = x - t.x[0]
                 nees.append(e @ np.linalg.solve(t.P[0], e))
@@ -143,19 +146,27 @@ def test_nees_is_consistent():
     assert np.mean(nees <= chi2.ppf(0.95, 4)) > 0.9
 
 
-def test_library_predict_agrees_with_tracker_algebra():
+def test_predicted_tracks_follow_the_tracker_model():
+    """predict_tracks against the constant-velocity algebra written out by hand:
+    mean x + t v, position covariance the top-left block of F P F^T + Q."""
     cfg = TrackerConfig()
     tr = Tracker(cfg)
     tr.velocity_prior = np.array([20.0, 0.0])
     for k, pts in enumerate([[[10.0, 0.0], [30.0, -4.0]], [[14.1, 0.05], [33.0, -4.1]]]):
-        m, c = _det(pts)
-        tr.step(m, c, np.arange(2), 0.0 if k == 0 else 0.2)
+        tr.step(_det(pts, ids=np.arange(2)), 0.0 if k == 0 else 0.2)
     times = np.array([0.0, 0.4, 1.2, 3.2])
-    m1, c1 = predict_tracks(tr.tracks, times, cfg.process_noise)
-    m2, c2 = predict_states(tr.tracks, times, cfg.process_noise)
-    np.testing.assert_allclose(m1, m2, atol=1e-9)
-    np.testing.assert_allclose(c1, c2, atol=1e-9)
-    assert c1[-1, 0, 0, 0] > c1[0, 0, 0, 0] + 1.0  # uncertainty grows over the horizon
+    preds = predict_tracks(tr.tracks, times, cfg.process_noise, origin=(1.0, 2.0))
+    q = cfg.process_noise
+    x, P = tr.tracks.x, tr.tracks.P
+    for t, b in zip(times, preds):
+        np.testing.assert_allclose(b.mean[:, :2], x[:, :2] + t * x[:, 2:], atol=1e-9)
+        pos = P[:, :2, :2] + t * (P[:, :2, 2:] + P[:, 2:, :2]) + t * t * P[:, 2:, 2:] \
+            + q * t ** 3 / 3 * np.eye(2)
+        np.testing.assert_allclose(b.cov[:, :2, :2], pos, atol=1e-9)
+        np.testing.assert_allclose(b.velocity_cov, P[:, 2:, 2:] + q * t * np.eye(2), atol=1e-9)
+        assert b.frame == "road" and b.origin.tolist() == [1.0, 2.0]
+        np.testing.assert_array_equal(b.ids, tr.tracks.ids)
+    assert preds[-1].cov[0, 0, 0] > preds[0].cov[0, 0, 0] + 1.0  # grows over the horizon
 
 
 def test_position_floor_dominates_filter_and_detection():
@@ -182,13 +193,13 @@ def test_position_floor_keeps_a_static_track_as_uncertain_as_its_detections():
     tracker = Tracker(cfg)
     cov = np.eye(6) * 0.04
     for _ in range(20):
-        tracker.step(np.array([[5.0, 1.0, 1.5, 0.6, 0.0, 1.0]]), cov[None], np.zeros(1, int),
+        tracker.step(UncertainBoxes(np.array([[5.0, 1.0, 1.5, 0.6, 0.0, 1.0]]), cov=cov[None]),
                      0.2)
     P = tracker.tracks.P[0, :2, :2]
     assert np.linalg.eigvalsh(P - 0.04 * np.eye(2)).min() > -1e-12
     plain = Tracker(TrackerConfig(process_noise=1e-6))
     for _ in range(20):
-        plain.step(np.array([[5.0, 1.0, 1.5, 0.6, 0.0, 1.0]]), cov[None], np.zeros(1, int), 0.2)
+        plain.step(UncertainBoxes(np.array([[5.0, 1.0, 1.5, 0.6, 0.0, 1.0]]), cov=cov[None]), 0.2)
     assert np.trace(plain.tracks.P[0, :2, :2]) < 0.2 * np.trace(P)  # averaging shrinks it
 
 
@@ -218,7 +229,7 @@ def test_measurement_floor_keeps_an_exact_lane_changer_tracked():
         tracker.velocity_prior = np.array([25.0, 0.0])
         for k in range(n):
             mean = np.array([[*xy[k], 1.5, 0.6, 0.0, 1.0]])
-            tracker.step(mean, np.zeros((1, 6, 6)), np.zeros(1, int), dt if k else 0.0)
+            tracker.step(UncertainBoxes(mean), dt if k else 0.0)
         return tracker.next_id
 
     assert births(0.0) == 3

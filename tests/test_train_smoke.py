@@ -61,6 +61,8 @@ def test_train_checkpoint_resume_and_finetune(tiny_data, tmp_path):
     det = load_detector(out / "best.pt", device="cpu")
     assert det.config.key == "baseline"
     assert det.spec.shape == (320, 320)
+    # the default recipe: fine branch, per-class regression, fitted ground plane
+    assert det.model.fine > 0 and det.model.per_class_reg and det.spec.ground == "plane"
     assert det.calibrator is None  # no calibration file beside the checkpoint
     from detector.checkpoint import read_checkpoint
 
@@ -106,3 +108,13 @@ def test_train_and_detect_commands(tiny_data, tmp_path):
             assert len(fields) == 16 and float(fields[15]) == pytest.approx(obj["score"],
                                                                             abs=1e-3)
             assert np.asarray(obj["cov"]).shape == (6, 6)
+
+
+def test_the_first_recipe_still_trains_its_network(tiny_data, tmp_path):
+    from detector.checkpoint import read_checkpoint
+
+    out = tmp_path / "first"
+    train(_settings(tiny_data, out, recipe="first", val_every=100, epochs=1))
+    ck = read_checkpoint(out / "last.pt")
+    assert ck["hparams"]["fine"] == 0 and not ck["hparams"]["per_class_reg"]
+    assert ck["gridspec"]["ground"] == "flat"

@@ -33,3 +33,11 @@ def check_finite(name: str, array: np.ndarray) -> np.ndarray:
         idx = tuple(int(i) for i in np.argwhere(bad)[0])
         raise ValueError(f"{name} must be finite, got {float(arr[idx])!r} at index {idx}")
     return arr
+
+
+def check_nonnegative(name: str, arr: np.ndarray) -> None:
+    """Refuse negative entries, naming the field, the first bad value and its index."""
+    bad = arr < 0
+    if bad.any():
+        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise ValueError(f"{name} must be non-negative, got {float(arr[idx])!r} at index {idx}")

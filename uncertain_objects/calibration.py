@@ -50,17 +50,17 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from uncertain_objects._validate import check_probability
-from uncertain_objects.boxes import UncertainBox, UncertainBoxes
+from uncertain_objects.boxes import UncertainBox, UncertainBoxes, as_batch
 from uncertain_objects.conformal import conformal_level, min_calibration_size
 from uncertain_objects.coverage import coverage_level
-from uncertain_objects.hull import Hull, confidence_hulls
+from uncertain_objects.hull import Hull, Hulls, confidence_hulls
 from uncertain_objects.variance_scales import (
     GROUPS,
     SCALE_BOUNDS,
@@ -136,18 +136,7 @@ POOLED = "*"
 
 
 def _as_boxes(boxes) -> UncertainBoxes:
-    if isinstance(boxes, UncertainBoxes):
-        return boxes
-    if isinstance(boxes, UncertainBox):
-        return UncertainBoxes.from_list([boxes])
-    if isinstance(boxes, Iterable) and not isinstance(boxes, (str, bytes)):
-        items = list(boxes)
-        for i, b in enumerate(items):
-            if not isinstance(b, UncertainBox):
-                raise ValueError(f"boxes[{i}] must be an UncertainBox, got {type(b).__name__}")
-        return UncertainBoxes.from_list(items)
-    raise ValueError(f"boxes must be UncertainBoxes or a list of UncertainBox, "
-                     f"got {type(boxes).__name__}")
+    return as_batch(boxes)[0]
 
 
 def _fit_one(label: str, boxes: UncertainBoxes, truth: np.ndarray, corners: np.ndarray,
@@ -158,7 +147,8 @@ def _fit_one(label: str, boxes: UncertainBoxes, truth: np.ndarray, corners: np.n
     scores = np.asarray(coverage_level(scaled, corners), dtype=np.float64)
     per_bin: list[tuple[float, ...] | None] = []
     if len(bins):
-        which = distance_bin(boxes.mean, bins)
+        which = np.searchsorted(np.asarray(bins, dtype=np.float64), boxes.distances(),
+                                side="right")
         for b in range(len(bins) + 1):
             sel = scores[which == b]
             per_bin.append(tuple(np.sort(sel).tolist()) if sel.size >= need else None)
@@ -342,12 +332,14 @@ class Calibrator:
 
     def levels(self, boxes, p: float) -> np.ndarray:
         """Calibrated level (K,) for each box: by its label and, with distance bins,
-        the distance of its centre from the sensor. ValueError as in :meth:`level`."""
+        the distance of its centre from the sensor origin the boxes carry
+        (:meth:`UncertainBoxes.distances`, so boxes moved to a road frame keep their
+        bins). ValueError as in :meth:`level`."""
         p = check_probability("p", p)
         bx = _as_boxes(boxes)
-        d = np.hypot(bx.mean[:, 0], bx.mean[:, 1])
-        which = (distance_bin(bx.mean, self.distance_bins) if self.distance_bins
-                 else np.zeros(len(bx), dtype=np.int64))
+        d = bx.distances()
+        which = (np.searchsorted(np.asarray(self.distance_bins), d, side="right")
+                 if self.distance_bins else np.zeros(len(bx), dtype=np.int64))
         out = np.empty(len(bx))
         labels = np.array(bx.labels, dtype=object)
         for key in sorted({(str(lab), int(b)) for lab, b in zip(labels, which)}):
@@ -375,15 +367,15 @@ class Calibrator:
             return UncertainBox(
                 boxes.mean, cov=scale_covariances(boxes.cov, self.scales(boxes.label)),
                 label=boxes.label, score=boxes.score, class_probs=boxes.class_probs,
+                heading=boxes.heading, velocity=boxes.velocity, velocity_cov=boxes.velocity_cov,
                 var_epistemic=None if boxes.var_epistemic is None else boxes.var_epistemic * s,
                 var_aleatoric=None if boxes.var_aleatoric is None else boxes.var_aleatoric * s)
         boxes = _as_boxes(boxes)
         sc = np.array([self.scales(lab) for lab in boxes.labels], dtype=np.float64)
         sc = sc.reshape(len(boxes), 3)
         s6 = np.repeat(sc, 2, axis=1)
-        return UncertainBoxes(
-            boxes.mean, cov=scale_covariances(boxes.cov, sc), labels=boxes.labels,
-            scores=boxes.scores, class_probs=boxes.class_probs,
+        return boxes.replace_arrays(
+            cov=scale_covariances(boxes.cov, sc),
             var_epistemic=None if boxes.var_epistemic is None else boxes.var_epistemic * s6,
             var_aleatoric=None if boxes.var_aleatoric is None else boxes.var_aleatoric * s6)
 
@@ -405,19 +397,11 @@ class Calibrator:
             raise ValueError(f"box must be an UncertainBox, got {type(box).__name__}")
         return self.hulls(UncertainBoxes.from_list([box]), p)[0]
 
-    def hulls(self, boxes, p: float = 0.95) -> list[Hull]:
-        """:meth:`hull` for a batch (UncertainBoxes or list of UncertainBox), in order;
-        one vectorised :func:`confidence_hulls` call per calibrated level (class and
-        distance bin)."""
-        p = check_probability("p", p)
-        bx = self.apply(_as_boxes(boxes))
-        q = self.levels(bx, p)
-        out: list[Hull | None] = [None] * len(bx)
-        for level in sorted(set(q.tolist())):
-            idx = np.flatnonzero(q == level)
-            for i, h in zip(idx, confidence_hulls(bx[idx], level, method="joint")):
-                out[i] = Hull(h.vertices, p=p, method="joint", level=level)
-        return out
+    def hulls(self, boxes, p: float = 0.95) -> Hulls:
+        """:meth:`hull` for a batch (UncertainBoxes or list of UncertainBox), in order:
+        ``confidence_hulls(boxes, p, method="calibrated", calibrator=self)``, one
+        vectorised joint-hull call per calibrated level (class and distance bin)."""
+        return confidence_hulls(_as_boxes(boxes), p, method="calibrated", calibrator=self)
 
     # ---- reporting and persistence
 
@@ -501,12 +485,13 @@ class Calibrator:
                     tuple(None if b is None else tuple(float(v) for v in b)
                           for b in e.get("bin_scores", ())))
 
-            return cls(cc(d["pooled"]), tuple(cc(e) for e in d["classes"]),
-                       tuple((str(a), int(b), str(c)) for a, b, c in d["fallback"]),
-                       tuple(float(p) for p in d["p_levels"]), int(d["min_samples"]),
-                       _check_bins(d.get("distance_bins", ())))
+            cal = cls(cc(d["pooled"]), tuple(cc(e) for e in d["classes"]),
+                      tuple((str(a), int(b), str(c)) for a, b, c in d["fallback"]),
+                      tuple(float(p) for p in d["p_levels"]), int(d["min_samples"]),
+                      _check_bins(d.get("distance_bins", ())))
         except (KeyError, TypeError, ValueError) as e:
             raise ValueError(f"calibration file is malformed: {e!r}") from None
+        return check_loaded_calibration(cal)
 
     def save(self, path: str | Path) -> None:
         """Write :meth:`to_json` to ``path``."""
@@ -514,8 +499,43 @@ class Calibrator:
 
     @classmethod
     def load(cls, path: str | Path) -> Calibrator:
-        """Read a file written by :meth:`save`."""
-        return cls.from_json(Path(path).read_text())
+        """Read a file written by :meth:`save`; ValueError naming the file and the bad
+        field for anything :func:`check_loaded_calibration` refuses."""
+        try:
+            return cls.from_json(Path(path).read_text())
+        except ValueError as e:
+            raise ValueError(f"{path}: {e}") from None
+
+
+def check_loaded_calibration(cal: Calibrator) -> Calibrator:
+    """Refuse a read calibration that no fit could have produced: per class (and
+    pooled) three variance scales, each finite and > 0, three standard errors and
+    counts, n >= 0, finite sorted scores, one score list (or null) per distance bin;
+    ``p_levels`` in (0, 1); ``min_samples`` >= 1. Returns ``cal``; ValueError naming
+    the class and field otherwise."""
+    _check_p_levels(cal.p_levels)
+    if cal.min_samples < 1:
+        raise ValueError(f"min_samples must be >= 1, got {cal.min_samples}")
+    for c in (cal.pooled, *cal.classes):
+        where = f"class {c.label!r}"
+        if len(c.scales) != len(GROUPS) or not all(math.isfinite(v) and v > 0
+                                                   for v in c.scales):
+            raise ValueError(f"{where}: scales must be {len(GROUPS)} finite numbers > 0 "
+                             f"({', '.join(GROUPS)}), got {list(c.scales)}")
+        if len(c.scale_se) != len(GROUPS) or len(c.n_used) != len(GROUPS):
+            raise ValueError(f"{where}: scale_se and n_used must hold {len(GROUPS)} values "
+                             f"each, got {list(c.scale_se)} and {list(c.n_used)}")
+        if c.n < 0:
+            raise ValueError(f"{where}: n must be >= 0, got {c.n}")
+        for name, sc in [("scores", c.scores), *(("bin_scores", b) for b in c.bin_scores
+                                                 if b is not None)]:
+            a = np.asarray(sc, dtype=np.float64)
+            if not np.all(np.isfinite(a)) or np.any(np.diff(a) < 0):
+                raise ValueError(f"{where}: {name} must be finite and sorted")
+        if c.bin_scores and len(c.bin_scores) != len(cal.distance_bins) + 1:
+            raise ValueError(f"{where}: bin_scores must hold one entry per distance bin "
+                             f"({len(cal.distance_bins) + 1}), got {len(c.bin_scores)}")
+    return cal
 
 
 def _enc(v: float):

@@ -7,6 +7,10 @@ each entry point names a :class:`Command`. A command module imports only light
 modules at import time and its heavy dependencies (torch, highway-env, ...) inside
 ``run``, so ``--help`` always works and a missing extra gives a one-line answer naming
 the extra to install.
+
+The error policy (one line and a non-zero exit for every expected failure, tracebacks
+only with ``--debug``, a clean Ctrl-C) and the checks commands run before working are in
+:mod:`uncertain_objects.cli_errors`.
 """
 
 from __future__ import annotations
@@ -17,6 +21,8 @@ import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from importlib import metadata
+
+from uncertain_objects.cli_errors import CommandError, describe_os_error
 
 ENTRY_POINT_GROUP = "uncertain_objects.commands"
 
@@ -44,6 +50,8 @@ class Command:
     add_arguments : fills the subcommand's ``argparse`` parser.
     run : does the work; returns an exit code (``None`` means 0).
     extra : the pip extra whose packages ``run`` needs, named when one is missing.
+    examples : command lines shown under "examples" in the subcommand's ``--help``.
+    on_interrupt : what to say after Ctrl-C (how to continue), or None.
     """
 
     name: str
@@ -51,10 +59,24 @@ class Command:
     add_arguments: Callable[[argparse.ArgumentParser], None]
     run: Callable[[argparse.Namespace], int | None]
     extra: str | None = None
+    examples: tuple[str, ...] = ()
+    on_interrupt: str | None = None
 
 
-class CommandError(Exception):
-    """A user-facing failure: printed as one line, exit code 2, no traceback."""
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Shows each option's default after its help line (unless the help already names
+    it); keeps the examples in the epilog as written."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if "default" in text.lower() or action.default in (None, False, argparse.SUPPRESS):
+            return text
+        if action.option_strings or action.nargs in (argparse.OPTIONAL, argparse.ZERO_OR_MORE):
+            default = action.default
+            if isinstance(default, (list, tuple)):
+                default = " ".join(str(v) for v in default)
+            return f"{text} (default: {str(default).replace('%', '%%')})"
+        return text
 
 
 def discover_commands() -> dict[str, Command]:
@@ -88,15 +110,31 @@ def _missing_extra_message(cmd: Command, exc: ModuleNotFoundError) -> str:
             f"missing); install it with: pip install 'uncertain-objects[{extra}]'")
 
 
+class ArgumentParser(argparse.ArgumentParser):
+    """An argparse parser whose errors are one line (not the whole usage): the option,
+    the value, what is wrong, and where the help is."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser(commands: dict[str, Command]) -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="uncertain-objects",
         description="Uncertain lidar objects: confidence hulls, detector, closed-loop harness.")
     parser.add_argument("-v", "--verbose", action="count", default=0,
                         help="more log output (-vv for debug)")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    parser.add_argument("--debug", action="store_true",
+                        help="show the full traceback of a failure instead of one line")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=ArgumentParser)
     for cmd in commands.values():
-        p = sub.add_parser(cmd.name, help=cmd.help, description=cmd.help)
+        epilog = None
+        if cmd.examples:
+            epilog = "examples:\n" + "\n".join(f"  {e}" for e in cmd.examples)
+        p = sub.add_parser(cmd.name, help=cmd.help, description=cmd.help, epilog=epilog,
+                           formatter_class=HelpFormatter)
+        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                       help="show the full traceback of a failure instead of one line")
         cmd.add_arguments(p)
         p.set_defaults(_command=cmd)
     return parser
@@ -105,7 +143,10 @@ def build_parser(commands: dict[str, Command]) -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     commands = discover_commands()
     parser = build_parser(commands)
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, or a bad option (its one line is printed)
+        return 0 if exc.code is None else int(exc.code)
     level = logging.WARNING - 10 * min(args.verbose + 1, 2)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     cmd: Command | None = getattr(args, "_command", None)
@@ -115,10 +156,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         code = cmd.run(args)
     except ModuleNotFoundError as exc:
+        if args.debug:
+            raise
         print(_missing_extra_message(cmd, exc), file=sys.stderr)
         return 3
-    except (CommandError, ValueError, FileNotFoundError) as exc:
-        print(f"uncertain-objects {cmd.name}: error: {exc}", file=sys.stderr)
+    except KeyboardInterrupt:
+        if args.debug:
+            raise
+        hint = f": {cmd.on_interrupt}" if cmd.on_interrupt else ""
+        print(f"\nuncertain-objects {cmd.name}: interrupted{hint}", file=sys.stderr)
+        return 130
+    except (CommandError, ValueError, OSError) as exc:
+        if args.debug:
+            raise
+        text = describe_os_error(exc) if isinstance(exc, OSError) else str(exc)
+        text = " ".join(text.split())  # one line, whatever the message held
+        print(f"uncertain-objects {cmd.name}: error: {text}", file=sys.stderr)
         return 2
     return 0 if code is None else int(code)
 

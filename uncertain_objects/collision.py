@@ -20,16 +20,19 @@ from uncertain_objects.geometry import (
     signed_distance,
     swept_polygon,
 )
-from uncertain_objects.hull import Hull
+from uncertain_objects.hull import Hull, Hulls
 
 #: Narrowphase choices of CollisionChecker: exact separating axes in numpy over all
 #: candidate pairs at once, or one FCL GJK query per pair on convex prisms.
 NARROWPHASES = ("sat", "fcl")
-#: Broadphase choices: FCL's dynamic AABB tree, or a vectorised numpy box-overlap test
-#: per time step (no FCL objects at all; needs the "sat" narrowphase).
-BROADPHASES = ("fcl", "numpy")
+#: Broadphase choices: "auto" (numpy for small queries, else FCL's tree), FCL's dynamic
+#: AABB tree, or a vectorised numpy box-overlap test per time step (no FCL objects at
+#: all; needs the "sat" narrowphase).
+BROADPHASES = ("auto", "fcl", "numpy")
 # Candidate pairs per vectorised narrowphase block (bounds memory).
 _SAT_BLOCK = 4096
+# Largest (steps x egos per step x hulls per step) table the numpy broadphase builds at once.
+_AABB_TABLE = 2_000_000
 #: Consecutive time steps one FCL proxy may cover: the boxes of a hull index (or of a
 #: trajectory) over up to this many steps share one proxy when their union is tight.
 PROXY_STEPS = 5
@@ -253,14 +256,17 @@ class TrajectoryCollisions(NamedTuple):
 class CollisionChecker:
     """Many hulls against many ego footprints, for one time step or per time step.
 
-    Candidate pairs come from an FCL broadphase (a dynamic AABB tree) and are decided
-    exactly; a planner checks all its candidate trajectories in one query.
+    Candidate pairs come from a broadphase (FCL's dynamic AABB tree, or a vectorised
+    box test for planning-step sizes) and are decided exactly; a planner checks all its
+    candidate trajectories in one query. A :class:`~uncertain_objects.Hulls` batch (or
+    one per time step) is taken as it is, its padded vertices trusted.
 
     Parameters
     ----------
-    hulls : sequence of polygons, or sequence of sequences, or mapping
-        Either a flat sequence of convex polygons (``Hull``, shapely ``Polygon`` or
-        (K, 2) vertices [m]) for one time step, or one such sequence per time step
+    hulls : Hulls, sequence of polygons, or sequence of sequences, or mapping
+        Either a :class:`~uncertain_objects.Hulls` batch or a flat sequence of convex
+        polygons (``Hull``, shapely ``Polygon`` or (K, 2) vertices [m]) for one time
+        step, or one such batch or sequence per time step
         (a list over T, or a mapping from step key to sequence; a mapping's steps are
         taken in sorted key order). A step may hold no hulls.
     narrowphase : {"sat", "fcl"}
@@ -269,10 +275,13 @@ class CollisionChecker:
         one FCL GJK query per pair on convex prisms (built the first time a hull is a
         candidate, then cached). Both count touching as meeting; ``"fcl"`` also counts
         gaps below about 1e-6 m.
-    broadphase : {"fcl", "numpy"}
-        How candidate pairs are found: FCL's dynamic AABB tree (default) or a
-        vectorised numpy test of axis-aligned boxes per time step (no FCL objects are
-        built; needs ``narrowphase="sat"``).
+    broadphase : {"auto", "fcl", "numpy"}
+        How candidate pairs are found: FCL's dynamic AABB tree, a vectorised numpy
+        test of axis-aligned boxes per time step (no FCL objects are built; needs
+        ``narrowphase="sat"``), or ``"auto"`` (default): the numpy test when a query's
+        (steps x footprints per step x hulls per step) table is at most
+        ``_AABB_TABLE`` entries (a planning step's size), else the FCL tree, built on
+        first use. All three give the same candidate pairs after the box test.
 
     Notes
     -----
@@ -295,7 +304,7 @@ class CollisionChecker:
     """
 
     def __init__(self, hulls: Sequence | Mapping, narrowphase: str = "sat",
-                 broadphase: str = "fcl") -> None:
+                 broadphase: str = "auto") -> None:
         if narrowphase not in NARROWPHASES:
             raise ValueError(f"narrowphase must be one of {list(NARROWPHASES)}, "
                              f"got {narrowphase!r}")
@@ -311,7 +320,9 @@ class CollisionChecker:
         self.steps: tuple = tuple(steps)
         self.timed: bool = not (len(steps) == 1 and steps[0] is None)
         counts = [len(items) for items in per_step]
-        flat = [h for items in per_step for h in items]
+        # Hulls batches are taken as they are: their padded vertices, no per-hull objects.
+        batched = all(isinstance(items, Hulls) for items in per_step)
+        flat = range(sum(counts)) if batched else [h for items in per_step for h in items]
         if len(flat) >= fa.MAX_CODES:
             raise ValueError(f"hulls holds {len(flat)} polygons, at most {fa.MAX_CODES - 1}")
         self._counts = counts
@@ -324,7 +335,10 @@ class CollisionChecker:
                 return f"hulls[{steps[self._step_of[c]]!r}][{self._index_of[c]}]"
             return f"hulls[{c}]"
 
-        self._hull_pad, self._hull_sizes = _normalise(flat, name_of)
+        if batched:
+            self._hull_pad, self._hull_sizes = Hulls.stack_padded(per_step)
+        else:
+            self._hull_pad, self._hull_sizes = _normalise(flat, name_of)
         self._lo, self._hi = _bounds(self._hull_pad)
         # Hull code (flat index) per (step, index within the step), -1 where missing.
         self._table = np.full((len(counts), max(counts + [1])), -1, dtype=np.int64)
@@ -332,11 +346,15 @@ class CollisionChecker:
         self._prisms: dict[int, object] = {}  # fcl narrowphase: prism per hull code
         self._tree = None
         self._ego_tree = None  # ego proxies, kept between queries
-        if flat and broadphase == "fcl":
-            track, first, last, plo, phi = _track_proxies(self._table, self._lo, self._hi,
-                                                          PROXY_STEPS)
-            self._proxy_track, self._proxy_first, self._proxy_last = track, first, last
-            self._tree = fa.ProxyTree(plo, phi, first, last, ego=False)
+        if len(flat) and broadphase == "fcl":
+            self._build_tree()
+
+    def _build_tree(self) -> None:
+        """The hulls' proxies in FCL's dynamic AABB tree."""
+        track, first, last, plo, phi = _track_proxies(self._table, self._lo, self._hi,
+                                                      PROXY_STEPS)
+        self._proxy_track, self._proxy_first, self._proxy_last = track, first, last
+        self._tree = fa.ProxyTree(plo, phi, first, last, ego=False)
 
     @staticmethod
     def _parse(hulls: Sequence | Mapping) -> tuple[list, list]:
@@ -345,7 +363,13 @@ class CollisionChecker:
                 keys = sorted(hulls)
             except TypeError:
                 raise ValueError(f"hulls keys must be sortable, got {list(hulls)!r}") from None
-            return keys, [list(hulls[k]) for k in keys]
+            return keys, [hulls[k] if isinstance(hulls[k], Hulls) else list(hulls[k])
+                          for k in keys]
+        if isinstance(hulls, Hulls):
+            return [None], [hulls]
+        if isinstance(hulls, (list, tuple)) and hulls and all(
+                isinstance(h, Hulls) for h in hulls):
+            return list(range(len(hulls))), list(hulls)
         if isinstance(hulls, np.ndarray) and hulls.ndim == 3:
             return [None], [list(hulls)]
         if _is_hull_like(hulls):
@@ -376,8 +400,30 @@ class CollisionChecker:
         return obj
 
     def _aabb_pairs(self, vertices: np.ndarray, layers: np.ndarray):
-        """(hull codes, ego slots) whose axis-aligned boxes overlap, step by step (numpy)."""
-        lo, hi = vertices.min(axis=1), vertices.max(axis=1)
+        """(hull codes, ego slots) whose axis-aligned boxes overlap, step by step (numpy).
+
+        All steps at once on (steps, egos per step, hulls per step) tables when those
+        are small enough (:data:`_AABB_TABLE`), else one step at a time.
+        """
+        lo, hi = _bounds(vertices)
+        n_steps = len(self._counts)
+        per_step = np.bincount(layers, minlength=n_steps)
+        width = self._table.shape[1]
+        if n_steps * int(per_step.max(initial=0)) * width <= _AABB_TABLE:
+            order = np.argsort(layers, kind="stable")
+            starts = np.cumsum(per_step) - per_step
+            ego_tab = np.full((n_steps, int(per_step.max(initial=1))), -1, dtype=np.int64)
+            ego_tab[layers[order], np.arange(len(order)) - starts[layers[order]]] = order
+            e_ok, h_ok = ego_tab >= 0, self._table >= 0
+            e, h = np.where(e_ok, ego_tab, 0), np.where(h_ok, self._table, 0)
+            elo, ehi, hlo, hhi = lo[e], hi[e], self._lo[h], self._hi[h]
+            meet = ((elo[:, :, None, 0] <= hhi[:, None, :, 0])
+                    & (elo[:, :, None, 1] <= hhi[:, None, :, 1])
+                    & (ehi[:, :, None, 0] >= hlo[:, None, :, 0])
+                    & (ehi[:, :, None, 1] >= hlo[:, None, :, 1])
+                    & e_ok[:, :, None] & h_ok[:, None, :])
+            st, i, j = np.nonzero(meet)
+            return self._table[st, j], ego_tab[st, i]
         codes, slots = [], []
         for s in np.unique(layers):
             sl = np.flatnonzero(layers == s)
@@ -472,9 +518,15 @@ class CollisionChecker:
         ego_pad, ego_sizes = _normalise(polys, name_of)
         if len(self._step_of) == 0:
             return empty, empty, empty
-        if self.broadphase == "numpy":
+        use_numpy = self.broadphase == "numpy"
+        if self.broadphase == "auto":
+            per_step = int(np.bincount(layers, minlength=len(self._counts)).max())
+            use_numpy = len(self._counts) * per_step * self._table.shape[1] <= _AABB_TABLE
+        if use_numpy:
             codes, slots = self._aabb_pairs(ego_pad, layers)
         else:
+            if self._tree is None:
+                self._build_tree()
             codes, slots = self._tree_pairs(*_bounds(ego_pad), layers, tracks)
         if self.narrowphase == "sat":
             hit = np.zeros(len(codes), dtype=bool)
@@ -534,6 +586,8 @@ class CollisionChecker:
 
     @staticmethod
     def _ego_list(ego: Sequence, name: str):
+        if isinstance(ego, Hulls):
+            return [h.vertices for h in ego]
         if isinstance(ego, np.ndarray):
             if ego.ndim != 3 or ego.shape[2] != 2:
                 raise ValueError(f"{name} must have shape (n, K, 2), got {ego.shape}")

@@ -9,11 +9,13 @@ with its coverage measured on fresh samples.
 from __future__ import annotations
 
 import argparse
+import io
 from pathlib import Path
 
 import numpy as np
 
 from uncertain_objects.cli import Command
+from uncertain_objects.cli_errors import atomic_write_bytes, float_in, int_at_least, output_dir
 
 N_FRESH = 20_000  # footprints per object for the measured coverage
 N_DRAWN = 60  # footprints drawn in the picture
@@ -99,19 +101,22 @@ def draw(path: Path, p: float = 0.95, seed: int = 0, n_fresh: int = N_FRESH) -> 
     fig.suptitle(f"Confidence hulls at p = {p:.2f}: coverage measured on {n_fresh} sampled "
                  "footprints per object", fontsize=13)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=110, format="png")
     plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
     return rows
 
 
 def _add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, default=Path("demo_out"),
-                        help="output folder (default: demo_out); writes hulls.png")
-    parser.add_argument("--p", type=float, default=0.95, help="coverage level (default 0.95)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    parser.add_argument("--n-fresh", type=int, default=N_FRESH,
-                        help=f"sampled footprints per object for the coverage (default {N_FRESH})")
+    parser.add_argument("--out", type=output_dir, default="demo_out",
+                        help="output folder; writes OUT/hulls.png")
+    parser.add_argument("--p", type=float_in(0.0, 1.0, lo_open=True, hi_open=True),
+                        default=0.95, help="coverage level of the hulls, in (0, 1)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed of the samples")
+    parser.add_argument("--n-fresh", type=int_at_least(N_DRAWN), default=N_FRESH,
+                        help=f"sampled footprints per object for the measured coverage "
+                        f"(at least {N_DRAWN}, the number drawn)")
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -121,6 +126,8 @@ def _run(args: argparse.Namespace) -> int:
     path = Path(args.out) / "hulls.png"
     if args.n_fresh < N_DRAWN:
         raise ValueError(f"n_fresh must be at least {N_DRAWN}, got {args.n_fresh!r}")
+    if path.is_dir():
+        raise ValueError(f"{path} is a folder; hull-demo writes the file OUT/hulls.png")
     rows = draw(path, p=p, seed=args.seed, n_fresh=args.n_fresh)
     print(f"{'object':34s} {'method':8s} {'coverage':>9s} {'area m2':>9s}")
     for r in rows:
@@ -130,4 +137,6 @@ def _run(args: argparse.Namespace) -> int:
 
 
 COMMAND = Command(name="hull-demo", help="draw confidence hulls of example objects (Fig. 1 "
-                  "style) to DIR/hulls.png", add_arguments=_add_arguments, run=_run)
+                  "style) to DIR/hulls.png", add_arguments=_add_arguments, run=_run,
+                  examples=("uncertain-objects hull-demo --out demo_out",
+                            "uncertain-objects hull-demo --out figs --p 0.9 --n-fresh 2000"))

@@ -375,6 +375,11 @@ def max_separation_many(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     numpy.ndarray, shape (B,)
         Positive where row i's polygons are apart (a lower bound of their distance),
         zero or negative where they touch or overlap.
+
+    Every axis is tested against both polygons' full extents along it (the maximum over
+    all of p's vertices, not the edge's own offset), so the gap stays a lower bound of
+    the distance even for the normal of a round-off-length edge, whose direction is
+    arbitrary.
     """
 
     def gaps(p: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -384,7 +389,7 @@ def max_separation_many(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         ok = length > 0
         safe = np.where(ok, length, 1.0)
         nx, ny = nx / safe, ny / safe
-        own = nx * p[..., 0] + ny * p[..., 1]  # the edge's own offset = max over p
+        own = _extent_max(nx, ny, p)
         qx, qy = q[:, None, :, 0], q[:, None, :, 1]
         if q.shape[1] <= 8:  # running minimum: reductions over tiny axes are slow
             other = nx * qx[..., 0] + ny * qy[..., 0]
@@ -395,6 +400,58 @@ def max_separation_many(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return np.where(ok, other - own, -np.inf).max(axis=1)
 
     return np.maximum(gaps(a, b), gaps(b, a))
+
+
+def _extent_max(nx: np.ndarray, ny: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """``max over p's vertices of n . v`` for axes (B, J) and polygons p (B, K, 2)."""
+    px, py = p[:, None, :, 0], p[:, None, :, 1]
+    if p.shape[1] <= 8:
+        out = nx * px[..., 0] + ny * py[..., 0]
+        for j in range(1, p.shape[1]):
+            out = np.maximum(out, nx * px[..., j] + ny * py[..., j])
+        return out
+    return (nx[..., None] * px + ny[..., None] * py).max(axis=2)
+
+
+def halfplane_separation(ego: np.ndarray, normals: np.ndarray, offsets: np.ndarray,
+                         vertices: np.ndarray) -> np.ndarray:
+    """Row-wise gap between convex polygons and convex sets given as half-planes [m].
+
+    Parameters
+    ----------
+    ego : numpy.ndarray, shape (B, Ke, 2)
+        Counter-clockwise convex polygons (repeated vertices, as padding, allowed).
+    normals : numpy.ndarray, shape (B, K, 2)
+        Unit outward normals of the other set's half-planes ``{x : n_j . x <= offset_j}``.
+    offsets : numpy.ndarray, shape (B, K)
+    vertices : numpy.ndarray, shape (B, K, 2)
+        Points whose convex hull holds the other set (its vertices; repeats allowed).
+
+    Returns
+    -------
+    numpy.ndarray, shape (B,)
+        The largest gap over the half-planes' normals and the ego's edge normals: a
+        lower bound of the distance where positive (every tested axis is a valid
+        separating axis whatever its origin), the exact separation of the two polygons
+        otherwise. Non-finite rows give NaN, which compares as not apart.
+    """
+    ex, ey = ego[:, None, :, 0], ego[:, None, :, 1]
+    nx, ny = normals[..., 0], normals[..., 1]
+    near = (nx[..., None] * ex + ny[..., None] * ey).min(axis=2)  # (B, K)
+    gap_set = (near - offsets).max(axis=1)
+    e = np.concatenate((ego[:, 1:], ego[:, :1]), axis=1) - ego
+    mx, my = e[..., 1], -e[..., 0]
+    length = np.sqrt(mx * mx + my * my)
+    ok = length > 0
+    safe = np.where(ok, length, 1.0)
+    mx, my = mx / safe, my / safe
+    own = _extent_max(mx, my, ego)
+    vx, vy = vertices[:, None, :, 0], vertices[:, None, :, 1]
+    other = (mx[..., None] * vx + my[..., None] * vy).min(axis=2)
+    gap_ego = np.where(ok, other - own, -np.inf).max(axis=1)
+    out = np.maximum(gap_set, gap_ego)
+    finite = np.isfinite(offsets).all(axis=1) & np.isfinite(vertices).all(axis=(1, 2))
+    return np.where(finite, out, np.nan)
 
 
 def meet_many(a: np.ndarray, b: np.ndarray, rtol: float = 1e-12) -> np.ndarray:
@@ -416,6 +473,13 @@ def meet_many(a: np.ndarray, b: np.ndarray, rtol: float = 1e-12) -> np.ndarray:
     """
     scale = 1.0 + np.maximum(np.abs(a).max(axis=(1, 2)), np.abs(b).max(axis=(1, 2)))
     tol2 = (rtol * scale) ** 2
+    # An edge vector carries round-off up to eps |v| per coordinate, which turns its
+    # normal by up to 2 eps |v| / L for an edge of length L; along the turned normal the
+    # polygon may reach past the edge's own offset by that angle times its diameter
+    # (<= 2 sqrt(2) scale). Times |n| = L that is a constant per row: ``slack``, so that
+    # round-off-length edges (support polygons where two lines meet in one vertex)
+    # cannot separate.
+    slack = 8.0 * np.finfo(float).eps * scale * scale
 
     def separated(p: np.ndarray, q: np.ndarray) -> np.ndarray:
         e = np.concatenate((p[:, 1:], p[:, :1]), axis=1) - p
@@ -428,7 +492,7 @@ def meet_many(a: np.ndarray, b: np.ndarray, rtol: float = 1e-12) -> np.ndarray:
                 gap = np.minimum(gap, nx * qx[..., j] + ny * qy[..., j])
         else:
             gap = (nx[..., None] * qx + ny[..., None] * qy).min(axis=2)
-        gap -= own
+        gap -= own + slack[:, None]
         # gap / |n| > tol, squared; zero-length edges (n = 0) never separate.
         return ((gap > 0) & (gap * gap > tol2[:, None] * (nx * nx + ny * ny))).any(axis=1)
 

@@ -3,149 +3,46 @@ probability at least p.
 
 A set H is a p-confidence hull when ``P(footprint within H) >= p`` under the object's
 distribution; then an ego footprint that misses H meets the object with probability at
-most ``1 - p``. Methods (see :class:`HullMethod`):
+most ``1 - p``. Methods (see :class:`HullMethod` and ``docs/design.md``, hull family):
 
 - ``"joint"`` (default): proven coverage for any covariance, nested in p
   (:mod:`uncertain_objects.hull_joint`);
 - ``"paper"``: the seed paper's construction, each face bounded separately, so its joint
   coverage falls below p (:mod:`uncertain_objects.hull_paper`);
-- ``"sampled"``: the smallest level of the joint family that holds p of sampled
-  footprints with confidence 1 - delta (:mod:`uncertain_objects.hull_sampled`).
+- ``"sampled"``: the smallest member of a continuous nested family that holds p of sampled
+  footprints, PAC: coverage >= p with confidence 1 - delta over the draw, not proven
+  (:mod:`uncertain_objects.hull_sampled`);
+- ``"median"``: the median box itself (no coverage claim; the baseline a planner that
+  ignores uncertainty uses);
+- ``"calibrated"``: joint hulls of a :class:`~uncertain_objects.Calibrator`'s scaled
+  covariances at its conformal level per class and distance bin (distance from the
+  sensor origin the boxes carry).
 """
 
 from __future__ import annotations
 
-import enum
-from collections.abc import Sequence
-from dataclasses import dataclass
-from functools import cached_property
-
 import numpy as np
 
-from uncertain_objects._validate import check_finite, check_probability
-from uncertain_objects.boxes import UncertainBox, UncertainBoxes
-from uncertain_objects.hull_joint import DEFAULT_DIRECTIONS, joint_rings, joint_vertices
-from uncertain_objects.support import distinct_vertices, points_in_convex, polygon_area
+from uncertain_objects._validate import check_probability
+from uncertain_objects.boxes import UncertainBox, as_batch
+from uncertain_objects.hull_joint import DEFAULT_DIRECTIONS, area_split, joint_rings
+from uncertain_objects.hull_paper import paper_vertices
+from uncertain_objects.hull_polygon import Hull, HullMethod
+from uncertain_objects.hull_sampled import sampled_rings
+from uncertain_objects.hulls_batch import Hulls
 
-
-class HullMethod(str, enum.Enum):
-    """Hull construction methods; ``HullMethod.parse("jiont")`` lists the valid ones."""
-
-    JOINT = "joint"
-    PAPER = "paper"
-    SAMPLED = "sampled"
-
-    @classmethod
-    def parse(cls, value) -> HullMethod:
-        try:
-            return cls(value)
-        except ValueError:
-            valid = ", ".join(repr(m.value) for m in cls)
-            raise ValueError(f"method must be one of {valid}, got {value!r}") from None
-
+__all__ = ["METHOD_OPTIONS", "Hull", "HullMethod", "Hulls", "confidence_hull",
+           "confidence_hulls"]
 
 # Options each method takes, with defaults.
 METHOD_OPTIONS = {
-    HullMethod.JOINT: {"n_directions": DEFAULT_DIRECTIONS},
+    HullMethod.JOINT: {"n_directions": DEFAULT_DIRECTIONS, "split": "equal"},
     HullMethod.PAPER: {"n_samples": 10_000, "n_rotations": 16, "rng": 0},
-    HullMethod.SAMPLED: {"n_samples": 4000, "delta": 0.05, "rng": 0,
+    HullMethod.SAMPLED: {"n_samples": None, "delta": 0.05, "rng": 0,
                          "n_directions": DEFAULT_DIRECTIONS},
+    HullMethod.MEDIAN: {},
+    HullMethod.CALIBRATED: {"calibrator": None, "n_directions": DEFAULT_DIRECTIONS},
 }
-
-
-@dataclass(frozen=True, eq=False)
-class Hull:
-    """A convex confidence hull in the sensor frame.
-
-    Parameters
-    ----------
-    vertices : (K, 2) float [m], counter-clockwise, convex, K >= 3.
-    p : float, the level asked for.
-    method : str, the construction (a :class:`HullMethod` value).
-    level : float, optional: the joint-family level used (the ``sampled`` method's q;
-        ``p`` for ``joint``; None for ``paper``).
-
-    Examples
-    --------
-    >>> h = Hull(np.array([[0, 0], [2, 0], [2, 1], [0, 1.0]]), p=0.9, method="joint")
-    >>> h.area, bool(h.contains(np.array([1.0, 0.5])))
-    (2.0, True)
-    """
-
-    vertices: np.ndarray
-    p: float
-    method: str
-    level: float | None = None
-
-    def __post_init__(self):
-        v = check_finite("vertices", np.asarray(self.vertices, dtype=np.float64))
-        if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 3:
-            raise ValueError(f"vertices must have shape (K, 2) with K >= 3, got {v.shape}")
-        e = np.roll(v, -1, axis=0) - v
-        cross = e[:, 0] * np.roll(e[:, 1], -1) - e[:, 1] * np.roll(e[:, 0], -1)
-        scale = float(np.abs(e).max()) ** 2
-        if polygon_area(v) <= 0 or (cross < -1e-9 * scale).any():
-            raise ValueError("vertices must form a convex counter-clockwise polygon")
-        object.__setattr__(self, "vertices", _read_only(v))
-        object.__setattr__(self, "p", check_probability("p", self.p))
-        object.__setattr__(self, "method", HullMethod.parse(self.method).value)
-
-    @classmethod
-    def _make(cls, vertices: np.ndarray, p: float, method: str, level: float | None) -> Hull:
-        """Construct without validation or copy (for fresh vertices built here)."""
-        vertices.setflags(write=False)
-        h = object.__new__(cls)
-        h.__dict__.update(vertices=vertices, p=p, method=method, level=level)
-        return h
-
-    @cached_property
-    def polygon(self):
-        """The hull as a shapely Polygon (built on first use)."""
-        import shapely
-
-        return shapely.Polygon(self.vertices)
-
-    @property
-    def area(self) -> float:
-        """Area [m^2]."""
-        return polygon_area(self.vertices)
-
-    def contains(self, corners) -> np.ndarray | bool:
-        """Whether points or footprints lie inside (boundary within 1e-9 relative).
-
-        Parameters
-        ----------
-        corners : (..., 4, 2) footprints (all four corners must be inside; a (4, 2)
-            array is one footprint) or (..., 2) points.
-
-        Returns
-        -------
-        bool array of shape (...), or a bool for one footprint or point.
-        """
-        c = check_finite("corners", np.asarray(corners, dtype=np.float64))
-        if c.ndim == 0 or c.shape[-1] != 2:
-            raise ValueError(f"corners must have shape (..., 2) or (..., 4, 2), got {c.shape}")
-        inside = points_in_convex(self.vertices, c)
-        if c.ndim >= 2 and c.shape[-2] == 4:
-            inside = inside.all(axis=-1)
-        return inside if np.ndim(inside) else bool(inside)
-
-
-def _read_only(v: np.ndarray) -> np.ndarray:
-    v = np.array(v, dtype=np.float64, copy=True)
-    v.setflags(write=False)
-    return v
-
-
-def _as_boxes(boxes) -> UncertainBoxes:
-    if isinstance(boxes, UncertainBoxes):
-        return boxes
-    if isinstance(boxes, UncertainBox):
-        return UncertainBoxes.from_list([boxes])
-    if isinstance(boxes, Sequence) and all(isinstance(b, UncertainBox) for b in boxes):
-        return UncertainBoxes.from_list(boxes)
-    raise ValueError(f"boxes must be UncertainBoxes or a sequence of UncertainBox, got "
-                     f"{type(boxes).__name__}")
 
 
 def _options(method: HullMethod, options: dict) -> dict:
@@ -153,49 +50,34 @@ def _options(method: HullMethod, options: dict) -> dict:
     for key in options:
         if key not in allowed:
             raise ValueError(f"option {key!r} is not one of method {method.value!r}'s options "
-                             f"({', '.join(allowed)})")
+                             f"({', '.join(allowed) or 'none'})")
     return {**allowed, **options}
 
 
-def _rings_to_hulls(verts: np.ndarray, p: float, method: str, levels, keep=None) -> list[Hull]:
-    """Hulls of fresh rings (N, K, 2), dropping repeated vertices (``keep``: their
-    :func:`distinct_vertices` mask, if known). A ring without any is a read-only view of
-    ``verts``; the rest are copies."""
-    if keep is None:
-        keep = distinct_vertices(verts)
-    verts.setflags(write=False)
-    rows = list(verts)
-    for i in np.flatnonzero(~keep.all(axis=1)).tolist():
-        rows[i] = verts[i][keep[i]]
-        rows[i].setflags(write=False)
-    new, cls = object.__new__, Hull
-    out = []
-    append = out.append
-    for v, lev in zip(rows, levels):
-        h = new(cls)
-        d = h.__dict__
-        d["vertices"], d["p"], d["method"], d["level"] = v, p, method, lev
-        append(h)
-    return out
-
-
-def confidence_hulls(boxes, p: float = 0.95, method: str = "joint", **options) -> list[Hull]:
+def confidence_hulls(boxes, p: float = 0.95, method: str = "joint", **options) -> Hulls:
     """Confidence hulls for a batch of objects (the vectorised path).
 
     Parameters
     ----------
     boxes : UncertainBoxes (or a sequence of UncertainBox).
     p : float in (0, 1), the coverage level.
-    method : "joint" (default), "paper" or "sampled".
+    method : "joint" (default), "paper", "sampled", "median" or "calibrated".
     **options : per method (defaults in ``METHOD_OPTIONS``): joint ``n_directions``
-        (64, a multiple of 4); paper ``n_samples`` (10_000), ``n_rotations`` (16),
-        ``rng`` (0); sampled ``n_samples`` (4000), ``delta`` (0.05), ``rng`` (0),
-        ``n_directions``. With the default fixed seed, sampled and paper hulls are
-        reproducible and the sampled ones nest in p.
+        (64, a multiple of 4), ``split`` ("equal": ``p^(1/g)`` per group; "area": the
+        split of p across the groups with the least area per object,
+        ``hull_joint.area_split``, proven alike but not nested in p); paper
+        ``n_samples`` (10_000), ``n_rotations`` (16),
+        ``rng`` (0); sampled ``n_samples`` (None: enough for coverage in [p, p + 0.02],
+        ``hull_sampled.sample_count``), ``delta`` (0.05), ``rng`` (0),
+        ``n_directions``; calibrated ``calibrator`` (required: a
+        :class:`~uncertain_objects.Calibrator`), ``n_directions``. With the default
+        fixed seed, sampled and paper hulls are reproducible and, at a fixed
+        ``n_samples``, the sampled ones nest in p.
 
     Returns
     -------
-    list of Hull, one per box, sensor frame.
+    Hulls, one hull per box in the boxes' frame (a Sequence of Hull; ``.boxes`` holds
+    the boxes they were built from: the calibrator's scaled boxes for ``calibrated``).
 
     Examples
     --------
@@ -207,27 +89,45 @@ def confidence_hulls(boxes, p: float = 0.95, method: str = "joint", **options) -
     p = check_probability("p", p)
     m = HullMethod.parse(method)
     opts = _options(m, options)
-    bs = _as_boxes(boxes)
+    bs, _ = as_batch(boxes)
     if len(bs) == 0:
-        return []
+        return Hulls.empty(p, m.value, bs)
+    n = len(bs)
     if m is HullMethod.JOINT:
-        verts, keep = joint_rings(bs.mean, bs.cov, p, _n_directions(opts["n_directions"]))
-        return _rings_to_hulls(verts, p, m.value, [p] * len(bs), keep)
+        k = _n_directions(opts["n_directions"])
+        if opts["split"] not in ("equal", "area"):
+            raise ValueError(f"split must be 'equal' or 'area', got {opts['split']!r}")
+        weights = area_split(bs.mean, bs.cov, p, k) if opts["split"] == "area" else None
+        verts, keep = joint_rings(bs.mean, bs.cov, p, k, weights=weights)
+        return Hulls.from_rings(verts, p, m.value, np.full(n, p), bs, keep)
+    if m is HullMethod.MEDIAN:
+        return Hulls.from_rings(list(bs.corners()), p, m.value, None, bs)
     if m is HullMethod.PAPER:
-        from uncertain_objects.hull_paper import paper_vertices
-
         rings = paper_vertices(bs.mean, bs.cov, p, n_samples=_positive_int(
             "n_samples", opts["n_samples"]), n_rotations=_positive_int(
             "n_rotations", opts["n_rotations"]), rng=opts["rng"])
-        return [Hull._make(v, p, m.value, None) for v in rings]
-    from uncertain_objects.hull_sampled import sampled_levels
-
+        return Hulls.from_rings(rings, p, m.value, None, bs)
     k = _n_directions(opts["n_directions"])
-    q = sampled_levels(bs.mean, bs.cov, p, n_samples=_positive_int("n_samples", opts[
-        "n_samples"]), delta=check_probability("delta", opts["delta"]), rng=opts["rng"],
-        n_directions=k)
-    verts = joint_vertices(bs.mean, bs.cov, q, k)
-    return _rings_to_hulls(verts, p, m.value, q.tolist())
+    if m is HullMethod.CALIBRATED:
+        cal = opts["calibrator"]
+        if cal is None or not hasattr(cal, "levels") or not hasattr(cal, "apply"):
+            raise ValueError("method 'calibrated' needs calibrator=Calibrator (the fitted "
+                             f"variance scales and levels), got {cal!r}")
+        scaled = cal.apply(bs)
+        q = np.asarray(cal.levels(scaled, p), dtype=np.float64)
+        verts = np.empty((n, k, 2))
+        keep = np.empty((n, k), dtype=bool)
+        for level in np.unique(q):
+            idx = np.flatnonzero(q == level)
+            verts[idx], keep[idx] = joint_rings(scaled.mean[idx], scaled.cov[idx],
+                                                float(level), k)
+        return Hulls.from_rings(verts, p, m.value, q, scaled, keep)
+    n_samples = opts["n_samples"]
+    verts, q = sampled_rings(bs.mean, bs.cov, p, n_samples=None if n_samples is None else
+                             _positive_int("n_samples", n_samples),
+                             delta=check_probability("delta", opts["delta"]), rng=opts["rng"],
+                             n_directions=k)
+    return Hulls.from_rings(verts, p, m.value, q, bs)
 
 
 def confidence_hull(box: UncertainBox, p: float = 0.95, method: str = "joint",

@@ -27,7 +27,8 @@ import numpy as np
 from scipy.special import ndtri
 
 from uncertain_objects._validate import as_rng
-from uncertain_objects.support import convex_hull, wrap_angle
+from uncertain_objects.angles import wrap_angle
+from uncertain_objects.support import convex_hull
 
 
 def percentile_heading_range(mean: np.ndarray, var: np.ndarray, p: float):

@@ -40,8 +40,9 @@ import numpy as np
 
 from uncertain_objects._validate import check_finite
 from uncertain_objects.boxes import UncertainBoxes
+from uncertain_objects.classes import CLASSES
 
-DEFAULT_RADIUS: Mapping[str, float] = {"Car": 2.0, "Pedestrian": 1.0, "Cyclist": 1.0}
+DEFAULT_RADIUS: Mapping[str, float] = dict(zip(CLASSES, (2.0, 1.0, 1.0)))
 """Matching radius per class [m] between detected and true centres."""
 
 __all__ = ["DEFAULT_RADIUS", "MatchResult", "match_boxes", "match_detections"]

@@ -33,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 from uncertain_objects._validate import check_finite
-from uncertain_objects.boxes import UncertainBox, UncertainBoxes
+from uncertain_objects.boxes import UncertainBox, UncertainBoxes, as_batch
 
 # Relative eigenvalue floor for pseudo-inverse square roots.
 _EIG_RTOL = 1e-12
@@ -159,7 +159,8 @@ def predict_arrays(mean: np.ndarray, cov: np.ndarray, state_cov: np.ndarray,
 
 
 def predict(box: UncertainBox | UncertainBoxes, state_cov: np.ndarray, dt: float,
-            process_noise: float = 0.0, *, velocity: np.ndarray) -> UncertainBox | UncertainBoxes:
+            process_noise: float = 0.0, *, velocity: np.ndarray | None = None
+            ) -> UncertainBox | UncertainBoxes:
     """Predict an uncertain object forward under constant velocity.
 
     Parameters
@@ -173,16 +174,18 @@ def predict(box: UncertainBox | UncertainBoxes, state_cov: np.ndarray, dt: float
         Prediction time [s], >= 0.
     process_noise : float
         Spectral density of the white-noise acceleration per axis [m^2/s^3], >= 0.
-    velocity : array_like, shape (2,), or (N, 2) for a batch
-        The tracker's mean velocity ``[vx, vy]`` [m/s] (keyword only: the box itself
-        carries no velocity).
+    velocity : array_like, shape (2,), or (N, 2) for a batch, optional
+        The tracker's mean velocity ``[vx, vy]`` [m/s] (keyword only); None: the
+        boxes' own ``velocity``.
 
     Returns
     -------
     UncertainBox or UncertainBoxes
-        The predicted object(s) (see the module docstring for the model). Label, score
-        and class probabilities are kept; the epistemic/aleatoric split is not carried
-        over (the position part now comes from the tracker).
+        The predicted object(s) (see the module docstring for the model), carrying the
+        velocity and, as ``velocity_cov``, the velocity block of ``F P F^T + Q``. Label,
+        score, class probabilities, heading, ids and frame are kept; the
+        epistemic/aleatoric split is not carried over (the position part now comes from
+        the tracker).
 
     Examples
     --------
@@ -192,15 +195,13 @@ def predict(box: UncertainBox | UncertainBoxes, state_cov: np.ndarray, dt: float
     >>> b2.x, round(float(b2.cov[0, 0]), 6)
     (20.0, 4.1)
     """
-    single = isinstance(box, UncertainBox)
-    if single:
-        boxes = UncertainBoxes.from_list([box])
-    elif isinstance(box, UncertainBoxes):
-        boxes = box
-    else:
-        raise ValueError(f"box must be an UncertainBox or UncertainBoxes, got {type(box).__name__}")
+    boxes, single = as_batch(box, "box")
     n = len(boxes)
     P = _check_state_cov(state_cov, n)
+    if velocity is None:
+        if boxes.velocity is None:
+            raise ValueError("velocity is needed: the boxes carry none")
+        velocity = boxes.velocity
     try:
         vel = np.asarray(velocity, dtype=np.float64)
     except (TypeError, ValueError):
@@ -210,9 +211,9 @@ def predict(box: UncertainBox | UncertainBoxes, state_cov: np.ndarray, dt: float
     if vel.shape != (n, 2):
         raise ValueError(f"velocity must have shape (2,) or ({n}, 2), got shape {vel.shape}")
     vel = check_finite("velocity", vel)
-    mean, cov, _ = predict_arrays(boxes.mean, boxes.cov, P, vel, dt, process_noise)
-    out = UncertainBoxes(mean, cov=cov, labels=boxes.labels, scores=boxes.scores,
-                         class_probs=boxes.class_probs)
+    mean, cov, P_new = predict_arrays(boxes.mean, boxes.cov, P, vel, dt, process_noise)
+    out = boxes.replace_arrays(mean=mean, cov=cov, var_epistemic=None, var_aleatoric=None,
+                               velocity=vel, velocity_cov=P_new[:, 2:, 2:])
     return out[0] if single else out
 
 

@@ -9,7 +9,10 @@ footprint is
 - bounded from above by :func:`collision_probability_bound`: if the joint p-confidence
   hull misses E, then P(E meets the object) <= 1 - p, so the bound is 1 - p_lo for the
   highest level p_lo found (by bisection over the nested joint family) whose hull misses
-  E. The bound holds exactly as far as the joint hull's proven coverage does;
+  E. The bound holds exactly as far as the joint hull's proven coverage does. Hulls
+  are tested against the ego on their own half-planes (normals from the direction grid,
+  never from vertex differences, so round-off-length edges cannot pose as separating
+  axes) with a relative margin of 1e-12; a hull beyond float range meets every ego;
 - summed over a plan by :func:`risk_bound` (union bound over objects and time steps).
 """
 
@@ -19,17 +22,20 @@ from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
-from scipy import stats
 
-from uncertain_objects._validate import as_rng, check_probability
+from uncertain_objects._validate import as_rng
 from uncertain_objects.boxes import UncertainBox, UncertainBoxes, box_corners
 from uncertain_objects.geometry import (
     as_polygon,
+    halfplane_separation,
     intersects_many,
     max_separation_many,
     swept_polygon,
 )
+from uncertain_objects.hull_joint import joint_halfplanes
+from uncertain_objects.hulls_batch import Hulls
 from uncertain_objects.sampling import sample_footprints
+from uncertain_objects.stats import clopper_pearson
 
 #: Smallest level tried by the bound's bisection: a hull at this level that still meets
 #: the ego gives the bound 1.
@@ -59,39 +65,6 @@ class CollisionProbability(NamedTuple):
     low: float
     high: float
     n: int
-
-
-def clopper_pearson(k: int | np.ndarray, n: int | np.ndarray, confidence: float = 0.95):
-    """Exact (Clopper-Pearson) two-sided interval for a binomial proportion.
-
-    Parameters
-    ----------
-    k, n : int or array_like
-        Successes and trials (broadcast together).
-    confidence : float
-        Two-sided level in (0, 1).
-
-    Returns
-    -------
-    (low, high) : floats or arrays
-        ``low = 0`` where ``k = 0`` and ``high = 1`` where ``k = n``.
-
-    Examples
-    --------
-    >>> lo, hi = clopper_pearson(0, 100)
-    >>> float(lo), round(float(hi), 4)
-    (0.0, 0.0362)
-    """
-    confidence = check_probability("confidence", confidence)
-    k = np.asarray(k, dtype=np.float64)
-    n = np.asarray(n, dtype=np.float64)
-    alpha = 1.0 - confidence
-    with np.errstate(invalid="ignore", divide="ignore"):
-        low = np.where(k > 0, stats.beta.ppf(alpha / 2, k, n - k + 1), 0.0)
-        high = np.where(k < n, stats.beta.ppf(1 - alpha / 2, k + 1, n - k), 1.0)
-    if low.ndim == 0:
-        return float(low), float(high)
-    return low, high
 
 
 def _check_box(box: object, name: str = "box") -> UncertainBox:
@@ -157,6 +130,10 @@ def _pad(polys: list[np.ndarray]) -> np.ndarray:
 
 
 def _as_batch(boxes: object, name: str) -> UncertainBoxes:
+    if isinstance(boxes, Hulls):  # hulls carry the boxes they were built from
+        if boxes.boxes is None:
+            raise ValueError(f"{name} is Hulls without their boxes (method {boxes.method!r})")
+        boxes = boxes.boxes
     if isinstance(boxes, UncertainBoxes):
         return boxes
     if isinstance(boxes, UncertainBox):
@@ -172,7 +149,7 @@ def _as_batch(boxes: object, name: str) -> UncertainBoxes:
 
 
 def _bounds(egos: np.ndarray, mean: np.ndarray, cov: np.ndarray, rtol: float,
-            cap: float | None = None) -> np.ndarray:
+            cap: float | None = None, weights: np.ndarray | None = None) -> np.ndarray:
     """Bounds (B,) for padded CCW ego polygons (B, K, 2) against boxes (B, 6), (B, 6, 6).
 
     Search on u = log(1 - p): after the end levels P_MIN and P_MAX, each round evaluates
@@ -182,24 +159,36 @@ def _bounds(egos: np.ndarray, mean: np.ndarray, cov: np.ndarray, rtol: float,
 
     With ``cap``, the search stops as soon as the sum of the bounds is known to reach
     it (each open pair's final bound is at least exp of its bracket's high end); the
-    open pairs are then left at their current, valid but looser, bound.
+    open pairs are then left at their current, valid but looser, bound. ``weights``
+    (B, 3): each pair's split of the level across the groups (``hull_joint.group_shares``;
+    any split gives a valid bound, so the least over splits is one too).
     """
-    from uncertain_objects.hull_joint import joint_vertices
-
     n = len(mean)
     out = np.ones(n)
     if n == 0:
         return out
     # A clear positive gap on some axis, well above round-off: verified apart.
-    margin = 1e-12 * (1.0 + np.abs(egos).max(axis=(1, 2)))
-    median = box_corners(mean[:, 0], mean[:, 1], 0.5 * np.arctan2(mean[:, 4], mean[:, 5]),
-                         np.exp(mean[:, 2]), np.exp(mean[:, 3]))
-    open_ = max_separation_many(egos, median) > margin  # the median box itself misses
+    ego_scale = 1.0 + np.abs(egos).max(axis=(1, 2))
+    with np.errstate(over="ignore", invalid="ignore"):
+        median = box_corners(mean[:, 0], mean[:, 1], 0.5 * np.arctan2(mean[:, 4], mean[:, 5]),
+                             np.exp(mean[:, 2]), np.exp(mean[:, 3]))
+        size = np.abs(median).max(axis=(1, 2))
+        # the median box itself misses (an extent beyond float range never does)
+        open_ = np.isfinite(size) & (
+            max_separation_many(egos, median) > 1e-12 * np.maximum(ego_scale, size))
 
     def misses(idx: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Whether the joint hulls at levels 1 - exp(u) miss the egos, tested on the
+        hulls' own half-planes (grid normals, never normals of vertex differences) and
+        the egos' edges; a hull beyond float range meets every ego."""
         rows = np.repeat(idx, u.shape[1])
-        verts = joint_vertices(mean[rows], cov[rows], -np.expm1(u.ravel()))
-        return (max_separation_many(egos[rows], verts) > margin[rows]).reshape(u.shape)
+        normals, offsets, verts = joint_halfplanes(
+            mean[rows], cov[rows], -np.expm1(u.ravel()),
+            weights=None if weights is None else weights[rows])
+        with np.errstate(invalid="ignore", over="ignore"):
+            scale = np.maximum(ego_scale[rows], np.abs(verts).max(axis=(1, 2)))
+            gap = halfplane_separation(egos[rows], normals, offsets, verts)
+            return (gap > 1e-12 * scale).reshape(u.shape)
 
     u_lo = np.full(n, np.log1p(-P_MIN))  # highest u (lowest p) known to miss
     u_hi = np.full(n, np.log1p(-P_MAX))  # lowest u (highest p) known to meet

@@ -20,11 +20,6 @@ def directions(phi0: np.ndarray, k: int) -> np.ndarray:
     return np.asarray(phi0, dtype=np.float64)[:, None] + (2 * np.pi / k) * np.arange(k)
 
 
-def wrap_angle(a: np.ndarray) -> np.ndarray:
-    """Angles wrapped to [-pi, pi)."""
-    return np.mod(a + np.pi, 2 * np.pi) - np.pi
-
-
 def rotating_box_support(psi, phi_c, delta, length, width) -> np.ndarray:
     """Support of the union of ``length x width`` boxes centred at 0, turned over
     ``[phi_c - delta, phi_c + delta]``, in normal directions ``psi``.
@@ -222,9 +217,16 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
 
 
 def polygon_area(v: np.ndarray) -> float:
-    """Signed area [m^2] of a ring (K, 2) (positive: counter-clockwise)."""
-    x, y = v[:, 0], v[:, 1]
-    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+    """Signed area [m^2] of a ring (K, 2) (positive: counter-clockwise); computed on the
+    ring scaled to unit size, so that rings near float range give their area (or inf),
+    not NaN."""
+    scale = float(np.abs(v).max()) if v.size else 0.0
+    if not 0.0 < scale < np.inf:
+        return 0.0 if scale == 0.0 else float("nan")
+    x, y = v[:, 0] / scale, v[:, 1] / scale
+    unit = 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+    with np.errstate(over="ignore"):
+        return float(unit * scale * scale)
 
 
 def points_in_convex(v: np.ndarray, points: np.ndarray, rtol: float = CONTAINS_RTOL) -> np.ndarray:

@@ -8,21 +8,22 @@ writes ``{"Car": {"easy": {"ap11": .., "ap40": ..}, "moderate": {..}, "hard": {.
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from uncertain_objects.cli import Command
+from uncertain_objects.cli_errors import atomic_write_text, input_dir, output_file
 
 
 def _add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--data", required=True, type=Path, metavar="DIR",
+    parser.add_argument("--data", required=True, type=input_dir, metavar="DIR",
                         help="KITTI root with ImageSets/ and training/{label_2,calib}/")
-    parser.add_argument("--pred", required=True, type=Path, metavar="PRED_DIR",
+    parser.add_argument("--pred", required=True, type=input_dir, metavar="PRED_DIR",
                         help="folder of ID.txt predictions (label format, 16th field score); "
                              "a missing file counts as no detections")
     parser.add_argument("--split", default="val", help="image set to evaluate (default: val)")
     parser.add_argument("--classes", nargs="+", default=["Car", "Pedestrian", "Cyclist"],
                         help="classes to evaluate (default: Car Pedestrian Cyclist)")
-    parser.add_argument("--json", type=Path, metavar="OUT", help="write the result as JSON")
+    parser.add_argument("--json", type=output_file, metavar="OUT",
+                        help="write the result as JSON to this file")
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -34,8 +35,8 @@ def _run(args: argparse.Namespace) -> int:
                              classes=tuple(args.classes))
     print(format_table(result))
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=2) + "\n")
+        atomic_write_text(args.json, json.dumps(result, indent=2) + "\n")
+        print(f"wrote {args.json}")
     return 0
 
 
@@ -44,4 +45,7 @@ COMMAND = Command(
     help="KITTI bird's-eye-view AP (11- and 40-point) of a folder of predictions",
     add_arguments=_add_arguments,
     run=_run,
+    examples=("uncertain-objects evaluate-ap --data data/synth_test --pred preds/ --split test",
+              "uncertain-objects evaluate-ap --data KITTI --pred preds/ --split val "
+              "--classes Car --json ap.json"),
 )

@@ -407,7 +407,31 @@ def evaluate_folder(data_root, pred_dir, split: str = "val",
     if missing:
         log.warning("%d of %d frames have no prediction file in %s (counted as no "
                     "detections), e.g. %s", len(missing), len(ids), pred, missing[0])
+    for text in few_label_warnings(gt, calibs, classes):
+        log.warning("%s", text)
     return evaluate(gt, dt, calibs, classes)
+
+
+def few_label_warnings(gt: Sequence[Sequence[Object3D]], calibs=None,
+                       classes: Sequence[str] = ("Car", "Pedestrian", "Cyclist")) -> list[str]:
+    """A sentence for every class whose AP at some difficulty rests on fewer than
+    ``N_SAMPLE_PTS`` (41) counted labels: with n labels recall moves in steps of 1/n,
+    so one label moves AP40 by whole points, and with none it is undefined (shown 0)."""
+    g = _flatten(gt, calibs, "labels")
+    out = []
+    for c in classes:
+        few = []
+        for diff in DIFFICULTIES:
+            n = int((label_flags(g.types, g.height, g.occluded, g.truncated, c, diff)
+                     == COUNTED).sum())
+            if n < N_SAMPLE_PTS:
+                few.append(f"{diff} {n}")
+        if few:
+            out.append(f"{c}: only {', '.join(few)} counted labels, fewer than the "
+                       f"{N_SAMPLE_PTS} recall points of AP40: its AP there is coarse (0 "
+                       f"labels: undefined, shown as 0); evaluate more frames before "
+                       f"reading it")
+    return out
 
 
 def format_table(result: dict) -> str:

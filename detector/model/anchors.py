@@ -11,10 +11,11 @@ import math
 
 import torch
 
+from uncertain_objects.classes import CLASSES
+
 __all__ = ["CLASSES", "ANCHOR_SIZES", "NUM_ANCHORS", "make_anchors", "nearest_bev",
            "aligned_iou", "anchor_classes"]
 
-CLASSES = ("Car", "Pedestrian", "Cyclist")
 # Mean footprint (l, w) [m] of each class.
 ANCHOR_SIZES = ((3.9, 1.6), (0.8, 0.6), (1.76, 0.6))
 ANCHOR_YAWS = (0.0, math.pi / 2)

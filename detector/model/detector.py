@@ -18,7 +18,7 @@ from detector.model.backbone import FEATURE_STRIDE, Backbone
 from detector.model.box_coding import decode, params_to_boxes
 from detector.model.configs import DetectorConfig, get_config
 from detector.model.head import Head, HeadOutput
-from detector.model.roi_pool import rotated_roi_pool
+from detector.model.roi_pool import rotated_roi_pool, rotated_window
 from detector.model.rpn import RPN, RPNOutput
 
 __all__ = ["TwoStageDetector", "GridGeometry", "GridBatch", "nms_aligned", "PROPOSAL_SHARE"]
@@ -49,12 +49,19 @@ class GridBatch:
     boxes : B tensors (G_b, 5) ``[x, y, l, w, yaw]`` in the grid's frame.
     labels : B tensors (G_b,) long class indices (0 car, 1 pedestrian, 2 cyclist).
     geometry : where the grid lies.
+    ignored : None or B tensors (M_b, 5): labels that count neither as objects nor as
+        background (too few points to be seen).
     """
 
     grid: torch.Tensor
     boxes: list[torch.Tensor]
     labels: list[torch.Tensor]
     geometry: GridGeometry
+    ignored: list[torch.Tensor] | None = None
+
+    def ignored_boxes(self, b: int) -> torch.Tensor | None:
+        """Frame b's ignored labels (M, 5), or None."""
+        return None if self.ignored is None else self.ignored[b]
 
 
 def nms_aligned(boxes: torch.Tensor, scores: torch.Tensor, iou_threshold: float,
@@ -87,11 +94,18 @@ class TwoStageDetector(nn.Module):
     width : backbone output channels (= pooled RoI channels).
     pool : RoI pooling size S.
     num_rois : proposals kept after the RPN's NMS at inference.
+    fine, fine_side : samples per side and side [m] of the head's fine window on the
+        raw grid map (0: no fine branch, the first recipe's head).
+    per_class_reg : one box regression per class in the head.
+
+    The defaults of ``fine`` and ``per_class_reg`` are the first recipe's, so that
+    checkpoints written before them (whose ``hparams`` lack them) load unchanged.
     """
 
     def __init__(self, config: str | DetectorConfig, in_channels: int, width: int = 64,
                  pool: int = 7, num_rois: int = 100, pre_nms: int = 400,
-                 rpn_nms_iou: float = 0.6):
+                 rpn_nms_iou: float = 0.6, fine: int = 0, fine_side: float = 3.2,
+                 per_class_reg: bool = False):
         super().__init__()
         cfg = get_config(config)
         self.config = cfg
@@ -106,7 +120,12 @@ class TwoStageDetector(nn.Module):
                          p_conv=p if "roi_conv" in sites else 0.0,
                          p_input=p if "head_input" in sites else 0.0,
                          p_fc=p if "fc" in sites else 0.0,
-                         reg_var=cfg.aleatoric_regression, cls_noise=cfg.cls_noise_head)
+                         reg_var=cfg.aleatoric_regression, cls_noise=cfg.cls_noise_head,
+                         fine=fine, fine_channels=in_channels if fine else 0,
+                         per_class_reg=per_class_reg)
+        if fine and not fine_side > 0:
+            raise ValueError(f"fine_side must be positive, got {fine_side}")
+        self.fine, self.fine_side, self.per_class_reg = fine, float(fine_side), per_class_reg
         self.in_channels, self.width, self.pool = in_channels, width, pool
         self.num_rois, self.pre_nms, self.rpn_nms_iou = num_rois, pre_nms, rpn_nms_iou
         self._anchor_cache: dict = {}
@@ -115,7 +134,8 @@ class TwoStageDetector(nn.Module):
         """Constructor arguments other than the configuration (stored in checkpoints)."""
         return {"in_channels": self.in_channels, "width": self.width, "pool": self.pool,
                 "num_rois": self.num_rois, "pre_nms": self.pre_nms,
-                "rpn_nms_iou": self.rpn_nms_iou}
+                "rpn_nms_iou": self.rpn_nms_iou, "fine": self.fine,
+                "fine_side": self.fine_side, "per_class_reg": self.per_class_reg}
 
     # -- stages --------------------------------------------------------------------
     def anchors(self, hf: int, wf: int, geo: GridGeometry) -> torch.Tensor:
@@ -130,8 +150,9 @@ class TwoStageDetector(nn.Module):
         return self._anchor_cache[key]
 
     def propose(self, rpn: RPNOutput, anchors: torch.Tensor, num: int, pre_nms: int
-                ) -> list[tuple[torch.Tensor, torch.Tensor]]:
-        """Top proposals per frame: list of (boxes (R, 5) canonical, objectness (R,)).
+                ) -> list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]]:
+        """Top proposals per frame: list of (boxes (R, 5) canonical, objectness (R,),
+        anchor class (R,) long).
 
         Each class's anchors compete only among themselves, with a share
         ``PROPOSAL_SHARE`` of ``pre_nms`` and of ``num``: otherwise the many confident
@@ -143,7 +164,7 @@ class TwoStageDetector(nn.Module):
         with torch.no_grad():
             for b in range(rpn.obj_logits.shape[0]):
                 logits = rpn.obj_logits[b].view(-1, n_cls, per_cls)
-                boxes_all, score_all = [], []
+                boxes_all, score_all, cls_all = [], [], []
                 for c, share in enumerate(PROPOSAL_SHARE):
                     lc = logits[:, c, :].reshape(-1)
                     k = max(1, min(int(round(share * pre_nms)), lc.numel()))
@@ -158,15 +179,27 @@ class TwoStageDetector(nn.Module):
                                        max(1, int(round(share * num))))
                     boxes_all.append(boxes[keep])
                     score_all.append(score[keep])
-                out.append((torch.cat(boxes_all), torch.cat(score_all)))
+                    cls_all.append(torch.full((len(keep),), c, dtype=torch.long,
+                                              device=boxes.device))
+                out.append((torch.cat(boxes_all), torch.cat(score_all), torch.cat(cls_all)))
         return out
 
-    def pool_rois(self, features: torch.Tensor, rois: list[torch.Tensor], geo: GridGeometry
-                  ) -> torch.Tensor:
-        """Rotated RoI pooling over a batch: -> (sum R_b, F, S, S)."""
-        pooled = [rotated_roi_pool(features[b], r, geo.x0, geo.y0, geo.step, self.pool)
-                  for b, r in enumerate(rois)]
-        return torch.cat(pooled, 0)
+    def pool_rois(self, features: torch.Tensor, rois: list[torch.Tensor], geo: GridGeometry,
+                  grid: torch.Tensor | None = None) -> torch.Tensor:
+        """The head's flat inputs over a batch: rotated RoI pooling of the features
+        (F * S * S per RoI), then, with a fine branch, the fixed window on the raw grid
+        map ``grid`` (B, C, H, W) (C * P * P) -> (sum R_b, head.input_size)."""
+        if self.fine and grid is None:
+            raise ValueError("this model's head has a fine branch: pool_rois needs the grid")
+        out = []
+        for b, r in enumerate(rois):
+            parts = [rotated_roi_pool(features[b], r, geo.x0, geo.y0, geo.step,
+                                      self.pool).flatten(1)]
+            if self.fine:
+                parts.append(rotated_window(grid[b], r, geo.x0, geo.y0, geo.cell, self.fine,
+                                            self.fine_side).flatten(1))
+            out.append(torch.cat(parts, 1))
+        return torch.cat(out, 0)
 
     def forward(self, grid: torch.Tensor, geo: GridGeometry
                 ) -> tuple[list[torch.Tensor], HeadOutput]:
@@ -175,4 +208,4 @@ class TwoStageDetector(nn.Module):
         rpn = self.rpn(feats)
         anchors = self.anchors(feats.shape[2], feats.shape[3], geo)
         props = [p[0] for p in self.propose(rpn, anchors, self.num_rois, self.pre_nms)]
-        return props, self.head(self.pool_rois(feats, props, geo))
+        return props, self.head(self.pool_rois(feats, props, geo, grid))

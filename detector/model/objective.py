@@ -5,7 +5,9 @@ Cls. + RPN Cls.), smooth-L1 on anchor-relative regression of positive anchors.
 Head: softmax cross-entropy (MC-integrated for the Aleatoric Cls. configurations) on
 sampled RoIs, and on foreground RoIs smooth-L1, Kendall's Gaussian NLL (Aleatoric L2)
 or the Laplace NLL (Aleatoric L1, L1 & Dropout) of the proposal-relative regression.
-Ground-truth boxes join the proposals during training.
+Ground-truth boxes (and, with ``jitter`` > 0, perturbed copies of them) join the
+proposals during training; labels the batch marks as ignored (too few points) count
+neither as objects nor as background (:mod:`detector.model.targets`).
 """
 
 from __future__ import annotations
@@ -26,7 +28,13 @@ from detector.model.losses import (
     sigmoid_focal_loss,
     smooth_l1,
 )
-from detector.targets import assign_anchors, assign_rois, sample_rois
+from detector.model.targets import (
+    TargetRule,
+    assign_anchors,
+    assign_rois,
+    jitter_boxes,
+    sample_rois,
+)
 
 __all__ = ["LossTerms", "compute_losses"]
 
@@ -56,9 +64,13 @@ class LossTerms:
 
 
 def compute_losses(model: TwoStageDetector, batch: GridBatch, num_rois: int = 128,
-                   pre_nms: int = 1000, generator: torch.Generator | None = None
-                   ) -> LossTerms:
-    """Forward a batch in training mode and return its loss terms."""
+                   pre_nms: int = 1000, generator: torch.Generator | None = None,
+                   rule: TargetRule | None = None, jitter: int = 0) -> LossTerms:
+    """Forward a batch in training mode and return its loss terms.
+
+    ``rule``: how RoIs are labelled (default :class:`TargetRule`); ``jitter``: perturbed
+    copies of each ground-truth box added as RoIs."""
+    rule = rule or TargetRule()
     cfg = model.config
     geo = batch.geometry
     feats = model.backbone(batch.grid)
@@ -69,7 +81,8 @@ def compute_losses(model: TwoStageDetector, batch: GridBatch, num_rois: int = 12
 
     cls_terms, reg_terms, n_pos = [], [], 0
     for b in range(nb):
-        labels, reg_t = assign_anchors(anchors, acls, batch.boxes[b], batch.labels[b])
+        labels, reg_t = assign_anchors(anchors, acls, batch.boxes[b], batch.labels[b],
+                                       batch.ignored_boxes(b))
         valid = labels >= 0
         if cfg.cls_noise_rpn:
             fl = mc_sigmoid_focal(rpn.obj_logits[b][valid], rpn.obj_logvar[b][valid],
@@ -89,13 +102,15 @@ def compute_losses(model: TwoStageDetector, batch: GridBatch, num_rois: int = 12
     props = model.propose(rpn, anchors, num_rois, pre_nms)
     rois, cls_t, reg_t = [], [], []
     for b in range(nb):
-        r = torch.cat([props[b][0], batch.boxes[b]], 0)
-        c, t = assign_rois(r, batch.boxes[b], batch.labels[b])
-        keep = sample_rois(c, generator)
+        extra = torch.cat([batch.boxes[b], jitter_boxes(batch.boxes[b], jitter, generator)], 0)
+        r = torch.cat([props[b][0], extra], 0)
+        score = torch.cat([props[b][1], extra.new_zeros(extra.shape[0])])
+        c, t = assign_rois(r, batch.boxes[b], batch.labels[b], rule, batch.ignored_boxes(b))
+        keep = sample_rois(c, generator, scores=score, hard_share=rule.hard_bg)
         rois.append(r[keep])
         cls_t.append(c[keep])
         reg_t.append(t[keep])
-    out = model.head(model.pool_rois(feats, rois, geo))
+    out = model.head(model.pool_rois(feats, rois, geo, batch.grid))
     cls_t, reg_t = torch.cat(cls_t), torch.cat(reg_t)
     if cfg.cls_noise_head:
         w = _CLS_WEIGHT.to(cls_t.device)[cls_t]
@@ -105,11 +120,12 @@ def compute_losses(model: TwoStageDetector, batch: GridBatch, num_rois: int = 12
         head_cls = F.cross_entropy(out.cls_logits, cls_t, weight=_CLS_WEIGHT.to(cls_t.device))
     fg = cls_t < 3
     if fg.any():
-        res = out.reg[fg] - reg_t[fg]
+        reg, logvar = out.for_class(cls_t.clamp(0, 2))
+        res = reg[fg] - reg_t[fg]
         if cfg.likelihood is Likelihood.GAUSSIAN:
-            head_reg = gaussian_nll(res, out.reg_logvar[fg]).sum(1).mean()
+            head_reg = gaussian_nll(res, logvar[fg]).sum(1).mean()
         elif cfg.likelihood is Likelihood.LAPLACE:
-            head_reg = laplace_nll(res, out.reg_logvar[fg]).sum(1).mean()
+            head_reg = laplace_nll(res, logvar[fg]).sum(1).mean()
         else:
             head_reg = smooth_l1(res).sum(1).mean()
     else:

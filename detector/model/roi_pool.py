@@ -12,7 +12,7 @@ from __future__ import annotations
 import torch
 from torch.nn import functional as F
 
-__all__ = ["rotated_roi_pool"]
+__all__ = ["rotated_roi_pool", "rotated_window"]
 
 
 def rotated_roi_pool(features: torch.Tensor, rois: torch.Tensor, x0: float, y0: float,
@@ -43,3 +43,23 @@ def rotated_roi_pool(features: torch.Tensor, rois: torch.Tensor, x0: float, y0: 
     out = F.grid_sample(features[None], grid, mode="bilinear", padding_mode="zeros",
                         align_corners=False)  # (1, F, R*S, S)
     return out[0].reshape(f, r, size, size).permute(1, 0, 2, 3)
+
+
+def rotated_window(grid: torch.Tensor, rois: torch.Tensor, x0: float, y0: float, cell: float,
+                   size: int = 20, side: float = 3.2) -> torch.Tensor:
+    """Sample one frame's raw grid map (C, H, W) over a fixed ``side x side`` [m] window
+    centred on each RoI (R, 5) and turned to its heading -> (R, C, size, size).
+
+    Unlike :func:`rotated_roi_pool` the window does not scale with the RoI: a
+    pedestrian-sized proposal on a cyclist still sees the whole bicycle, and small
+    objects are seen at the grid's own resolution (``side / size`` = 0.16 m by default)
+    rather than the feature map's (see ``docs/design.md``, second stage).
+    """
+    if size < 1 or not side > 0:
+        raise ValueError(f"size must be >= 1 and side > 0, got size={size}, side={side}")
+    r = rois.shape[0]
+    window = rois.new_zeros(r, 5)
+    window[:, :2] = rois[:, :2]
+    window[:, 2:4] = side
+    window[:, 4] = rois[:, 4]
+    return rotated_roi_pool(grid, window, x0, y0, cell, size, scale=1.0, margin=0.0)

@@ -22,9 +22,10 @@ Per-class curves use the detection's label. Bins with no detection give None.
 from __future__ import annotations
 
 import numpy as np
-from scipy.stats import beta
 
 from detector.report.cache import CLASSES, ModelCache
+from uncertain_objects.metrics import entropy
+from uncertain_objects.stats import clopper_pearson
 
 __all__ = ["IOU_EDGES", "DIST_EDGES", "ANGLE_EDGES", "Matches", "clopper_pearson",
            "binned_mean", "match_cache", "heading_std", "base_angle_offset",
@@ -34,40 +35,6 @@ __all__ = ["IOU_EDGES", "DIST_EDGES", "ANGLE_EDGES", "Matches", "clopper_pearson
 IOU_EDGES = tuple(np.round(np.linspace(0.0, 1.0, 11), 10).tolist())
 DIST_EDGES = tuple(float(v) for v in np.arange(0.0, 61.0, 5.0))
 ANGLE_EDGES = tuple(float(v) for v in np.arange(0.0, 46.0, 5.0))
-
-
-def clopper_pearson(k, n, alpha: float = 0.05):
-    """Exact (Clopper-Pearson) two-sided binomial interval for k successes in n.
-
-    Parameters
-    ----------
-    k, n : int or array_like of int, ``0 <= k <= n``; n = 0 gives (0, 1).
-    alpha : the interval holds the true rate with probability >= 1 - alpha.
-
-    Returns
-    -------
-    (lo, hi) floats or arrays.
-
-    Examples
-    --------
-    >>> lo, hi = clopper_pearson(5, 10)
-    >>> round(float(lo), 4), round(float(hi), 4)
-    (0.1871, 0.8129)
-    """
-    if not 0.0 < alpha < 1.0:
-        raise ValueError(f"alpha must be in (0, 1), got {alpha!r}")
-    k = np.asarray(k, dtype=np.float64)
-    n = np.asarray(n, dtype=np.float64)
-    if (k < 0).any() or (k > n).any():
-        raise ValueError(f"k must satisfy 0 <= k <= n, got k={k.tolist()}, n={n.tolist()}")
-    with np.errstate(invalid="ignore", divide="ignore"):
-        lo = np.where(k > 0, beta.ppf(alpha / 2, k, n - k + 1), 0.0)
-        hi = np.where(k < n, beta.ppf(1 - alpha / 2, k + 1, n - k), 1.0)
-    lo = np.nan_to_num(lo, nan=0.0)
-    hi = np.nan_to_num(hi, nan=1.0)
-    if lo.ndim == 0:
-        return float(lo), float(hi)
-    return lo, hi
 
 
 def binned_mean(x, y, edges) -> dict:
@@ -196,9 +163,10 @@ def base_angle_offset(yaw) -> np.ndarray:
 
 
 def class_entropy(class_probs) -> np.ndarray:
-    """Shannon entropy [nat] of each row of class probabilities (0 log 0 = 0)."""
-    p = np.asarray(class_probs, dtype=np.float64)
-    return -np.sum(np.where(p > 0, p * np.log(np.where(p > 0, p, 1.0)), 0.0), axis=-1)
+    """Shannon entropy [nat] of each row (N, C) of class probabilities (0 log 0 = 0):
+    :func:`uncertain_objects.entropy`."""
+    return np.asarray(entropy(np.asarray(class_probs, dtype=np.float64).reshape(
+        -1, np.shape(class_probs)[-1])), dtype=np.float64)
 
 
 def _per_class(labels: np.ndarray, fn) -> dict:

@@ -29,13 +29,13 @@ from pathlib import Path
 import numpy as np
 
 from uncertain_objects import UncertainBoxes
+from uncertain_objects.classes import CLASSES
 
 __all__ = ["CACHE_FORMAT", "CACHE_VERSION", "CLASSES", "ModelCache", "collect",
            "convergence_study", "frame_truth", "save_cache", "load_cache", "boxes_to_objects"]
 
 CACHE_FORMAT = "uncertain-objects-report-cache"
 CACHE_VERSION = 1
-CLASSES = ("Car", "Pedestrian", "Cyclist")
 CLASS_HEIGHTS = (1.56, 1.73, 1.73)  # box heights [m] for the KITTI files (BEV only matters)
 _DET_KEYS = ("frame", "mean", "cov", "var_epistemic", "var_aleatoric", "scores", "labels",
              "class_probs")

@@ -25,6 +25,7 @@ import re
 from pathlib import Path
 
 from uncertain_objects.cli import Command, CommandError
+from uncertain_objects.cli_errors import input_dir, int_at_least, output_dir
 
 __all__ = ["COMMAND", "build_report", "REPORT_FORMAT", "REPORT_VERSION"]
 
@@ -33,7 +34,8 @@ REPORT_VERSION = 1
 
 
 def _add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--data", default=None, help="KITTI-layout root (not needed with --redraw)")
+    p.add_argument("--data", default=None, type=input_dir,
+                   help="KITTI-layout root (not needed with --redraw)")
     p.add_argument("--model", nargs="+", default=None,
                    help="configuration names (bundled weights) or checkpoint paths; default "
                         "the bundled l1_dropout")
@@ -41,28 +43,35 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
                    help="calibration JSON per model, in order (default: the file next to "
                         "each model's weights, if any; 'none' for no calibration)")
     p.add_argument("--split", default="test", help="image set (default test)")
-    p.add_argument("--frames", type=int, default=0, help="first N frames only (0 = all)")
-    p.add_argument("--T", type=int, default=15, help="MC passes")
-    p.add_argument("--out", required=True, help="report folder")
+    p.add_argument("--frames", type=int_at_least(0), default=0,
+                   help="first N frames only (0 = all)")
+    p.add_argument("--T", type=int_at_least(1), default=15, help="MC passes")
+    p.add_argument("--out", required=True, type=output_dir,
+                   help="report folder (report.md, report.json, figures/, cache/)")
     p.add_argument("--resume", action="store_true",
                    help="reuse OUT/cache/<model> where it holds the same data, split, T "
                         "and frames (a long multi-model run picks up where it stopped)")
     p.add_argument("--redraw", action="store_true",
                    help="rebuild tables and figures from OUT/cache without the detector")
-    p.add_argument("--max-mc", type=int, default=300,
+    p.add_argument("--max-mc", type=int_at_least(1), default=300,
                    help="matched detections the Monte Carlo hulls (paper, sampled) run on")
-    p.add_argument("--convergence-frames", type=int, default=4,
+    p.add_argument("--convergence-frames", type=int_at_least(0), default=4,
                    help="frames of the T study (0 = skip)")
-    p.add_argument("--convergence-T", type=int, nargs="+", default=[1, 2, 3, 5, 7, 10, 15, 20],
+    p.add_argument("--convergence-T", type=int_at_least(1), nargs="+",
+                   default=[1, 2, 3, 5, 7, 10, 15, 20],
                    help="pass counts of the T study")
-    p.add_argument("--convergence-repeats", type=int, default=5,
-                   help="runs per T in the T study")
-    p.add_argument("--timing-frames", type=int, default=20,
+    p.add_argument("--convergence-repeats", type=int_at_least(1), default=5,
+                   help="runs per T in the T study (one run gives no spread: the report "
+                   "says so)")
+    p.add_argument("--timing-frames", type=int_at_least(0), default=20,
                    help="frames also timed with one deterministic pass")
-    p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
-    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0 = default)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto",
+                   help="torch device; auto takes cuda when torch sees one")
+    p.add_argument("--threads", type=int_at_least(0), default=0,
+                   help="torch CPU threads (0 = torch's default)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the MC passes and of the Monte Carlo hulls' subsample")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def _slug(name: str) -> str:
@@ -204,7 +213,11 @@ def _calibrations(models: list[str], given: list[str] | None) -> tuple[dict, dic
             path = Path(given[i])
             if not path.is_file():
                 raise FileNotFoundError(f"--calibration: no such file {path}")
-            cals[m], names[m] = Calibrator.load(path), str(path)
+            try:
+                cals[m], names[m] = Calibrator.load(path), str(path)
+            except ValueError as exc:
+                raise CommandError(f"--calibration {exc}; refit it with "
+                                   f"'uncertain-objects calibrate'") from None
         else:
             cals[m] = load_calibration_for(weights_path(m))
             names[m] = str(calibration_path_for(weights_path(m)))
@@ -262,6 +275,8 @@ def _run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     cache_root = out / "cache"
     caches = {}
+    # every calibration file is read (and refused) before the detector runs
+    cals, names = _calibrations(models, args.calibration)
     if args.redraw:
         for m in models:
             caches[m] = load_cache(cache_root / _slug(m))
@@ -270,8 +285,10 @@ def _run(args: argparse.Namespace) -> int:
             raise CommandError("--data is required (unless --redraw)")
         from detector.api import load_detector
         from detector.dataset import KittiDataset
+        from detector.frame_checks import check_frames
 
         ds = KittiDataset(args.data, args.split)
+        check_frames(ds, args.frames, labels=True)
         for m in models:
             if args.resume:
                 reused = _reusable_cache(cache_root / _slug(m), args, ds)
@@ -289,7 +306,6 @@ def _run(args: argparse.Namespace) -> int:
             save_cache(cache, cache_root / _slug(m))
             caches[m] = cache
     first = next(iter(caches.values())).meta
-    cals, names = _calibrations(models, args.calibration)
     settings = {"data": first.get("data"), "split": first.get("split"),
                 "frames": len(first["frame_ids"]), "T": first.get("T"),
                 "redraw": bool(args.redraw)}
@@ -302,4 +318,12 @@ def _run(args: argparse.Namespace) -> int:
 
 COMMAND = Command(name="evaluate", help="uncertainty report: AP and timing, the paper's "
                   "uncertainty figures, hull coverage, scenes", add_arguments=_add_arguments,
-                  run=_run, extra="detector")
+                  run=_run, extra="detector",
+                  examples=("uncertain-objects evaluate --data data/synth_test --model "
+                            "l1_dropout --out report/",
+                            "uncertain-objects evaluate --data data/synth_test --model "
+                            "l1_dropout baseline --calibration calib.json none --out report/",
+                            "uncertain-objects evaluate --model l1_dropout --out report/ "
+                            "--redraw"),
+                  on_interrupt="rerun with --resume to reuse the models already in "
+                               "OUT/cache")

@@ -30,7 +30,7 @@ import numpy as np
 
 from detector.report.analyses import clopper_pearson
 from detector.report.cache import CLASSES
-from uncertain_objects import Calibrator, Hull, UncertainBoxes, confidence_hulls, coverage_level
+from uncertain_objects import Calibrator, Hulls, UncertainBoxes, confidence_hulls, coverage_level
 
 __all__ = ["P_LEVELS", "METHODS", "COVERAGE_DIST_EDGES", "DEFAULT_MAX_MC", "hull_coverage",
            "coverage_cell", "coverage_curve"]
@@ -66,10 +66,11 @@ def _summary(inside, ratio, labels, dist) -> dict:
     return out
 
 
-def _contains(hulls: list[Hull], corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    inside = np.array([bool(h.contains(c)) for h, c in zip(hulls, corners)], dtype=np.float64)
-    area = np.array([h.area for h in hulls])
-    return inside, area
+def _contains(hulls: Hulls, corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Whether each hull holds its true footprint (as 0/1) and each hull's area [m^2]."""
+    if len(hulls) == 0:
+        return np.zeros(0), np.zeros(0)
+    return hulls.contains(np.asarray(corners)).astype(np.float64), hulls.area
 
 
 def _calibrated(cal: Calibrator, boxes: UncertainBoxes, corners, p) -> tuple:
@@ -171,8 +172,7 @@ def hull_coverage(boxes: UncertainBoxes, true_corners, distances=None,
             pass
         elif m == "median":
             if median_cache is None:
-                hulls = [Hull(c, p=0.5, method="joint") for c in boxes.corners()]
-                median_cache = _contains(hulls, corners)
+                median_cache = _contains(confidence_hulls(boxes, p, "median"), corners)
             inside, area = median_cache
         elif m == "joint":
             inside, area = _contains(confidence_hulls(boxes, p, "joint"), corners)

@@ -53,6 +53,10 @@ def _convergence(report: dict) -> list[str]:
             continue
         lines += [f"*{m['display_name']}* ({c['repeats']} runs per T, objects per T: "
                   f"{c['n_objects']}):", ""]
+        if c["repeats"] < 2:
+            lines += ["**Warning:** one run per T: a spread over runs needs at least two, "
+                      "so the stds below are 0 by construction and say nothing about "
+                      "convergence (rerun with --convergence-repeats 5).", ""]
         lines += _table(["T"] + [str(t) for t in c["T"]],
                         [["std score"] + [_f(v, 4) for v in c["score_std"]],
                          ["std TV"] + [_f(v, 4) for v in c["tv_std"]]])

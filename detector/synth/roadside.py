@@ -14,7 +14,7 @@ def _free(gaps, x_lo, x_hi) -> bool:
     return all(x_hi < g0 or x_lo > g1 for g0, g1 in gaps)
 
 
-def _treeline(lay: Layout, y_near: float, side: float, x0: float, x1: float,
+def treeline(lay: Layout, y_near: float, side: float, x0: float, x1: float,
               depth=(2.0, 20.0)):
     """Vegetation from lateral ``y_near`` outwards: porous tree crowns on trunks, bushes
     and long hedges, dense enough to read as a continuous green verge."""
@@ -41,7 +41,7 @@ def _treeline(lay: Layout, y_near: float, side: float, x0: float, x1: float,
         x += rng.uniform(1.0, 4.0)
 
 
-def _furniture(lay: Layout, y_edge: float, side: float, gaps=()):
+def furniture(lay: Layout, y_edge: float, side: float, gaps=()):
     """Street furniture along a pavement: bins, bollards, signs, benches, cabinets.
     Unlabelled, so they teach the detector what is not a pedestrian."""
     rng = lay.rng
@@ -77,7 +77,7 @@ def _furniture(lay: Layout, y_edge: float, side: float, gaps=()):
         x += rng.uniform(3, 15)
 
 
-def _roadside(lay: Layout, y_edge: float, side: float, buildings: bool, gaps=()):
+def roadside(lay: Layout, y_edge: float, side: float, buildings: bool, gaps=()):
     """Buildings, walls, hedges and trees beyond a kerb at lateral ``y_edge``, with
     trees and poles along it; ``side`` is +1 (left) or -1 (right); ``gaps`` are
     (x_lo, x_hi) ranges left open."""
@@ -100,7 +100,7 @@ def _roadside(lay: Layout, y_edge: float, side: float, buildings: bool, gaps=())
                     lay.add_clutter(shapes.wall(x, y0, x + seg, y0, -0.3,
                                                 rng.uniform(1.0, 2.5), thickness=0.2,
                                                 refl=rng.uniform(0.1, 0.4)))
-                _treeline(lay, y_edge + side * (setback + 0.5), side, x, x + seg)
+                treeline(lay, y_edge + side * (setback + 0.5), side, x, x + seg)
         x += seg + rng.uniform(0, 6)
     # trees and lamp posts along the kerb
     x = -SPAWN_RANGE + rng.uniform(0, 10)
@@ -119,7 +119,7 @@ def _roadside(lay: Layout, y_edge: float, side: float, buildings: bool, gaps=())
         x += rng.uniform(6, 25)
 
 
-def _termini(lay: Layout, y_lo: float, y_hi: float, p: float):
+def termini(lay: Layout, y_lo: float, y_hi: float, p: float):
     """Buildings or trees closing the view along the road beyond the spawn range."""
     rng = lay.rng
     for sx in (-1.0, 1.0):

@@ -41,7 +41,7 @@ from detector.synth.layout import (
     footprints_overlap,
     sample_sizes,
 )
-from detector.synth.roadside import _furniture, _roadside, _termini, _treeline
+from detector.synth.roadside import furniture, roadside, termini, treeline
 from detector.synth.shapes import CLASSES, N_SHAPE_PARAMS, Primitives
 
 __all__ = ["Scene", "random_scene", "urban_scene", "highway_scene", "PROFILES",
@@ -145,6 +145,12 @@ def _reflectance(rng, classes) -> np.ndarray:
     paint = rng.beta(1.4, 3.5, len(classes)) * 0.85
     cloth = 0.05 + rng.beta(2.0, 3.5, len(classes)) * 0.6
     return np.where(vehicle, paint, cloth)
+
+
+def reflectance(rng: np.random.Generator, classes) -> np.ndarray:
+    """Surface reflectances (N,) in [0, 1] of objects of ``classes``, drawn from ``rng``
+    as the scene generator draws them (vehicle paint, or clothing)."""
+    return _reflectance(rng, classes)
 
 
 def finish(lay: Layout, ground: Ground, profile: str) -> Scene:
@@ -259,9 +265,9 @@ def urban_scene(rng) -> Scene:
                                         kerb_h + 0.2, thickness=0.2,
                                         refl=rng.uniform(0.25, 0.5), segment=6.0),
                             block=False)
-        _roadside(lay, edge + side * ww, side, buildings=rng.random() < 0.8, gaps=gaps)
-        _furniture(lay, edge + side * 0.2, side, gaps=gaps)
-    _termini(lay, y_lo - 8, y_hi + 8, 0.6)
+        roadside(lay, edge + side * ww, side, buildings=rng.random() < 0.8, gaps=gaps)
+        furniture(lay, edge + side * 0.2, side, gaps=gaps)
+    termini(lay, y_lo - 8, y_hi + 8, 0.6)
     # pedestrians on the pavements and crossing, cyclists near the kerbs
     for _ in range(rng.poisson(PED_RATE)):
         side = rng.choice([-1.0, 1.0])
@@ -364,11 +370,11 @@ def highway_scene(rng) -> Scene:
             lay.add_clutter(shapes.wall(-SPAWN_RANGE - 5, yw, SPAWN_RANGE + 5, yw, -0.3,
                                         rng.uniform(2.5, 5.0), thickness=0.3,
                                         refl=rng.uniform(0.15, 0.4), segment=10.0))
-        _treeline(lay, y_edge + side * 1.5, side, -SPAWN_RANGE - 40, SPAWN_RANGE + 40,
+        treeline(lay, y_edge + side * 1.5, side, -SPAWN_RANGE - 40, SPAWN_RANGE + 40,
                   depth=(1.0, 25.0))
         if rng.random() < 0.4:
-            _roadside(lay, y_edge + side * rng.uniform(8, 30), side, buildings=True)
-    _termini(lay, y_lo, y_hi, 0.3)
+            roadside(lay, y_edge + side * rng.uniform(8, 30), side, buildings=True)
+    termini(lay, y_lo, y_hi, 0.3)
     markings = [(y, True) for y in np.r_[same[:-1], oppo[:-1]] + lane_w / 2]
     markings += [(same[0] - lane_w / 2, False), (same[-1] + lane_w / 2, False),
                  (oppo[0] - lane_w / 2, False), (oppo[-1] + lane_w / 2, False)]

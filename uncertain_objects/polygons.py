@@ -1,0 +1,85 @@
+"""Convex polygons in batches: convex hulls of point sets, padded (N, K, 2) rings.
+
+Rings are counter-clockwise, padded by repeating their last vertex (the convention of
+:class:`~uncertain_objects.Hulls`), frame and units those of the points [m].
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+#: Half side [m] of the square a degenerate convex hull (a point or a segment) becomes.
+DEGENERATE_HALF_SIDE = 1e-3
+
+
+def pad_rings(rings: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Stack rings (K_i, 2) into (N, K, 2), each padded by repeating its last vertex,
+    and their vertex counts (N,)."""
+    if len(rings) == 0:
+        return np.zeros((0, 3, 2)), np.zeros(0, dtype=np.int64)
+    counts = np.fromiter((len(r) for r in rings), dtype=np.int64, count=len(rings))
+    k = int(counts.max())
+    if int(counts.min()) == k:
+        return np.concatenate(rings).reshape(len(rings), k, 2).astype(np.float64), counts
+    out = np.empty((len(rings), k, 2))
+    for i, r in enumerate(rings):
+        out[i, : len(r)] = r
+        out[i, len(r):] = r[-1]
+    return out, counts
+
+
+def convex_hulls(point_sets: np.ndarray | Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Convex hull of each point set, vectorised through shapely.
+
+    Parameters
+    ----------
+    point_sets : (N, P, 2) array, or a sequence of N arrays (P_i, 2) [m].
+
+    Returns
+    -------
+    vertices : (N, K, 2) counter-clockwise rings without repeated or collinear vertices,
+        padded by repeating each one's last vertex; counts : (N,) vertex counts. A
+        degenerate hull (a point or a segment) becomes the square of half side
+        :data:`DEGENERATE_HALF_SIDE` around its points' mean.
+
+    Examples
+    --------
+    >>> v, c = convex_hulls(np.array([[[0, 0], [2, 0], [1, 1], [2, 2], [0, 2.0]]]))
+    >>> int(c[0]), v[0, :4].tolist()
+    (4, [[2.0, 0.0], [2.0, 2.0], [0.0, 2.0], [0.0, 0.0]])
+    """
+    import shapely
+
+    if isinstance(point_sets, np.ndarray):
+        if point_sets.ndim != 3 or point_sets.shape[2] != 2:
+            raise ValueError(f"point_sets must have shape (N, P, 2), got {point_sets.shape}")
+        n, p = point_sets.shape[:2]
+        coords = point_sets.reshape(n * p, 2).astype(np.float64, copy=False)
+        sizes = np.full(n, p)
+    else:
+        n = len(point_sets)
+        sizes = np.array([len(s) for s in point_sets], dtype=np.int64)
+        coords = (np.concatenate([np.asarray(s, dtype=np.float64) for s in point_sets])
+                  if n else np.zeros((0, 2)))
+    if n == 0:
+        return np.zeros((0, 3, 2)), np.zeros(0, dtype=np.int64)
+    owner = np.repeat(np.arange(n), sizes)
+    hulls = shapely.convex_hull(shapely.multipoints(coords, indices=owner))
+    is_poly = shapely.get_type_id(hulls) == 3
+    rings = shapely.get_exterior_ring(hulls[is_poly])
+    ccw = shapely.is_ccw(rings)
+    pts, index = shapely.get_coordinates(rings, return_index=True)
+    polys = iter(np.split(pts, np.searchsorted(index, np.arange(1, rings.size))))
+    flips = iter(~ccw)
+    square = DEGENERATE_HALF_SIDE * np.array([[1.0, -1.0], [1.0, 1.0], [-1.0, 1.0],
+                                              [-1.0, -1.0]])
+    out = []
+    for k in range(n):
+        if is_poly[k]:
+            v = next(polys)[:-1]
+            out.append(v[::-1].copy() if next(flips) else v)
+        else:
+            out.append(coords[owner == k].mean(axis=0) + square)
+    return pad_rings(out)
