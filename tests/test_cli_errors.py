@@ -245,10 +245,14 @@ def test_ctrl_c_during_sim_sweep_is_clean_and_resumable(tmp_path):
     import time
 
     out = tmp_path / "sweep"
+    # far more episodes than can finish before the signal, however fast the machine
     argv = [sys.executable, "-m", "uncertain_objects", "sim", "sweep", "--hull",
-            "median,joint", "--episodes", "40", "--duration", "2", "--vehicles", "3",
+            "median,joint", "--episodes", "2000", "--duration", "4", "--vehicles", "3",
             "--workers", "2", "--no-progress", "--out", str(out)]
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # the child gets Ctrl-C's default handling even where the test runs as a background
+    # job of a non-interactive shell, which starts its children with SIGINT ignored
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     journal = out / "journal.jsonl"
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and proc.poll() is None:

@@ -116,6 +116,28 @@ def test_oracle_report_with_calibration(tiny_kitti, tmp_path):  # noqa: F811
     assert abs(t["calibrated"]["0.9"]["all"]["coverage"] - 0.9) <= 3 * np.sqrt(2) * se + 0.02
     assert "calibrated" in (tmp_path / "rep" / "report.md").read_text()
 
+    # a report that fails half-way (in its scenes figure, after the coverage figure,
+    # which differs without a calibration) leaves the finished one as it was
+    from detector.report import figures
+
+    rep_dir = tmp_path / "rep"
+    before = {p: p.read_bytes() for p in rep_dir.rglob("*") if p.is_file()}
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("figure failed")
+
+    old_scenes = figures.plot_scenes
+    figures.plot_scenes = broken
+    try:
+        with pytest.raises(RuntimeError, match="figure failed"):
+            build_report({"oracle": back}, {"oracle": None}, tmp_path / "rep",
+                         {"data": "x", "split": "val", "frames": 1, "T": 3}, max_mc=10)
+    finally:
+        figures.plot_scenes = old_scenes
+    after = {p: p.read_bytes() for p in rep_dir.rglob("*") if p.is_file()}
+    assert after == before
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".partial")]
+
 
 def test_from_frames_validates():
     from uncertain_objects import UncertainBoxes

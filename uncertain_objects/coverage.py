@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from uncertain_objects._validate import check_finite
-from uncertain_objects.boxes import UncertainBox, UncertainBoxes
+from uncertain_objects.boxes import UncertainBox, UncertainBoxes, as_batch
 from uncertain_objects.hull_joint import DEFAULT_DIRECTIONS, hull_directions, joint_support
 from uncertain_objects.hull_sampled import BISECTION_STEPS, S_HI, S_LO, level_from_s
 
@@ -45,14 +45,7 @@ def coverage_level(box: UncertainBox | UncertainBoxes, true_corners,
     >>> 0.0 < p < 1.0
     True
     """
-    single = isinstance(box, UncertainBox)
-    if single:
-        bs = UncertainBoxes.from_list([box])
-    elif isinstance(box, UncertainBoxes):
-        bs = box
-    else:
-        raise ValueError(f"box must be an UncertainBox or UncertainBoxes, got "
-                         f"{type(box).__name__}")
+    bs, single = as_batch(box, "box")
     c = check_finite("true_corners", np.asarray(true_corners, dtype=np.float64))
     want = (4, 2) if single else (len(bs), 4, 2)
     if c.shape != want:

@@ -24,7 +24,7 @@ from typing import NamedTuple
 import numpy as np
 
 from uncertain_objects._validate import as_rng
-from uncertain_objects.boxes import UncertainBox, UncertainBoxes, box_corners
+from uncertain_objects.boxes import UncertainBox, UncertainBoxes, as_batch, box_corners
 from uncertain_objects.geometry import (
     as_polygon,
     halfplane_separation,
@@ -134,18 +134,12 @@ def _as_batch(boxes: object, name: str) -> UncertainBoxes:
         if boxes.boxes is None:
             raise ValueError(f"{name} is Hulls without their boxes (method {boxes.method!r})")
         boxes = boxes.boxes
-    if isinstance(boxes, UncertainBoxes):
-        return boxes
-    if isinstance(boxes, UncertainBox):
-        return UncertainBoxes.from_list([boxes])
-    try:
-        items = list(boxes)
-    except TypeError:
-        raise ValueError(f"{name} must be UncertainBoxes or a sequence of UncertainBox, "
-                         f"got {type(boxes).__name__}") from None
-    for j, b in enumerate(items):
-        _check_box(b, f"{name}[{j}]")
-    return UncertainBoxes.from_list(items)
+    if not isinstance(boxes, (UncertainBoxes, UncertainBox, list, tuple)):
+        try:  # any other sequence of boxes
+            boxes = list(boxes)
+        except TypeError:
+            pass  # as_batch names the type
+    return as_batch(boxes, name)[0]
 
 
 def _bounds(egos: np.ndarray, mean: np.ndarray, cov: np.ndarray, rtol: float,

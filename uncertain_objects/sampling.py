@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from uncertain_objects._validate import as_rng
-from uncertain_objects.boxes import UncertainBox, UncertainBoxes, box_corners
+from uncertain_objects.boxes import UncertainBox, UncertainBoxes, as_batch, box_corners
 
 
 def psd_factor(cov: np.ndarray) -> np.ndarray:
@@ -65,8 +65,6 @@ def sample_footprints(box: UncertainBox | UncertainBoxes, n: int, rng=None) -> n
     (5, 4, 2)
     """
     n = _check_n(n)
-    if isinstance(box, UncertainBox):
-        return parameters_to_corners(sample_parameters(box.mean[None], box.cov[None], n, rng))[0]
-    if isinstance(box, UncertainBoxes):
-        return parameters_to_corners(sample_parameters(box.mean, box.cov, n, rng))
-    raise ValueError(f"box must be an UncertainBox or UncertainBoxes, got {type(box).__name__}")
+    bs, single = as_batch(box, "box")
+    corners = parameters_to_corners(sample_parameters(bs.mean, bs.cov, n, rng))
+    return corners[0] if single else corners

@@ -25,7 +25,7 @@ import re
 from pathlib import Path
 
 from uncertain_objects.cli import Command, CommandError
-from uncertain_objects.cli_errors import input_dir, int_at_least, output_dir
+from uncertain_objects.cli_errors import input_dir, int_at_least, output_dir, staged_dir
 
 __all__ = ["COMMAND", "build_report", "REPORT_FORMAT", "REPORT_VERSION"]
 
@@ -83,6 +83,10 @@ def build_report(caches: dict, calibrations: dict, out, settings: dict,
                  progress: bool = False, warnings: list | None = None) -> dict:
     """Analyses, figures, ``report.json`` and ``report.md`` from cached detections.
 
+    Everything is written into a staging folder beside ``out`` and moved into ``out``
+    only when the whole report is built, so a failed or interrupted run leaves the
+    previous report (and the detection cache) as they were.
+
     Parameters
     ----------
     caches : model name -> :class:`~detector.report.cache.ModelCache`.
@@ -96,6 +100,13 @@ def build_report(caches: dict, calibrations: dict, out, settings: dict,
     -------
     dict : the report, as written to ``report.json`` (keys in the module docstring).
     """
+    with staged_dir(Path(out)) as stage:
+        return _write_report(caches, calibrations, stage, settings, calibration_names,
+                             max_mc, seed, progress, warnings)
+
+
+def _write_report(caches, calibrations, out: Path, settings, calibration_names, max_mc,
+                  seed, progress, warnings) -> dict:
     from detector.bev_iou import bev_corners
     from detector.report import figures
     from detector.report.analyses import (
@@ -107,7 +118,6 @@ def build_report(caches: dict, calibrations: dict, out, settings: dict,
     )
     from detector.report.coverage import hull_coverage
 
-    out = Path(out)
     fig_dir = out / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)
     report = {"format": REPORT_FORMAT, "version": REPORT_VERSION,
