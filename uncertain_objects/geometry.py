@@ -383,12 +383,7 @@ def max_separation_many(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """
 
     def gaps(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-        e = np.concatenate((p[:, 1:], p[:, :1]), axis=1) - p
-        nx, ny = e[..., 1], -e[..., 0]
-        length = np.sqrt(nx * nx + ny * ny)
-        ok = length > 0
-        safe = np.where(ok, length, 1.0)
-        nx, ny = nx / safe, ny / safe
+        nx, ny, ok = _unit_edge_normals(p)
         own = _extent_max(nx, ny, p)
         qx, qy = q[:, None, :, 0], q[:, None, :, 1]
         if q.shape[1] <= 8:  # running minimum: reductions over tiny axes are slow
@@ -400,6 +395,17 @@ def max_separation_many(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return np.where(ok, other - own, -np.inf).max(axis=1)
 
     return np.maximum(gaps(a, b), gaps(b, a))
+
+
+def _unit_edge_normals(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Outward unit normals (nx, ny), each (B, K), of the edges of CCW rings p (B, K, 2),
+    and a mask of the edges of non-zero length (their normals are left as (0, 0))."""
+    e = np.concatenate((p[:, 1:], p[:, :1]), axis=1) - p
+    nx, ny = e[..., 1], -e[..., 0]
+    length = np.sqrt(nx * nx + ny * ny)
+    ok = length > 0
+    safe = np.where(ok, length, 1.0)
+    return nx / safe, ny / safe, ok
 
 
 def _extent_max(nx: np.ndarray, ny: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -439,12 +445,7 @@ def halfplane_separation(ego: np.ndarray, normals: np.ndarray, offsets: np.ndarr
     nx, ny = normals[..., 0], normals[..., 1]
     near = (nx[..., None] * ex + ny[..., None] * ey).min(axis=2)  # (B, K)
     gap_set = (near - offsets).max(axis=1)
-    e = np.concatenate((ego[:, 1:], ego[:, :1]), axis=1) - ego
-    mx, my = e[..., 1], -e[..., 0]
-    length = np.sqrt(mx * mx + my * my)
-    ok = length > 0
-    safe = np.where(ok, length, 1.0)
-    mx, my = mx / safe, my / safe
+    mx, my, ok = _unit_edge_normals(ego)
     own = _extent_max(mx, my, ego)
     vx, vy = vertices[:, None, :, 0], vertices[:, None, :, 1]
     other = (mx[..., None] * vx + my[..., None] * vy).min(axis=2)
