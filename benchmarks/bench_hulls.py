@@ -2,7 +2,9 @@
 
 Run: python benchmarks/bench_hulls.py [--p 0.95] [--n-fresh 20000]
 Prints plain tables; speeds are measured in this run (best of repeats, the joint figures
-alternated with each other), so ratios compare.
+alternated with each other), so ratios compare. Times are this process's CPU time
+(``time.process_time``): the hull code runs on one thread, so on an idle machine this
+is its wall time, and on a shared one other processes' load shows less in it.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from catalogue import CATALOGUE  # noqa: E402
 from uncertain_objects import UncertainBoxes, confidence_hulls, sample_footprints  # noqa: E402
 from uncertain_objects.hull import METHOD_OPTIONS, HullMethod  # noqa: E402
 from uncertain_objects.hull_joint import hull_directions, joint_support  # noqa: E402
-from uncertain_objects.hull_sampled import sample_count  # noqa: E402
+from uncertain_objects.hull_sampled import required_count, sample_count  # noqa: E402
 from uncertain_objects.hulls_batch import Hulls  # noqa: E402
 from uncertain_objects.support import polygon_from_support  # noqa: E402
 
@@ -48,6 +50,16 @@ def coverage_table(p: float, n_fresh: int) -> None:
     se = np.sqrt(p * (1 - p) / n_fresh)
     print(f"{'mean coverage':28s}" + "".join(f" {np.mean(sums[m]):12.4f} {'':12s}"
                                              for m in METHODS))
+    # the sampled hull's expectation: the member holding the k-th of n footprints covers
+    # Beta(k, n - k + 1), mean k / (n + 1), for a continuous footprint distribution (a
+    # zero-variance object's coverage is 1 at every level: left out of this mean)
+    n = sample_count(p, METHOD_OPTIONS[HullMethod.SAMPLED]["delta"])
+    k = required_count(n, p, METHOD_OPTIONS[HullMethod.SAMPLED]["delta"])
+    cont = [c for name, c in zip(CATALOGUE, sums["sampled"]) if name != "zero_variance"]
+    se_draw = np.sqrt((k / (n + 1)) * (1 - k / (n + 1)) * (1 / n + 1 / n_fresh) / len(cont))
+    print(f"sampled, mean over the {len(cont)} objects with a continuous footprint "
+          f"distribution: {np.mean(cont):.4f} (expected k/(n+1) = {k}/{n + 1} = "
+          f"{k / (n + 1):.4f}, one draw's SE {se_draw:.4f})")
     print(f"(one standard error of a coverage at p: {se:.4f}; paper below p - 3 SE on "
           f"{sum(c < p - 3 * se for c in sums['paper'])} of {len(CATALOGUE)} objects)")
 
@@ -81,9 +93,9 @@ def correlated(boxes: UncertainBoxes) -> UncertainBoxes:
 def rate(fn, n: int, repeats: int = 3) -> float:
     best = np.inf
     for _ in range(repeats):
-        t = time.perf_counter()
+        t = time.process_time()
         fn()
-        best = min(best, time.perf_counter() - t)
+        best = min(best, time.process_time() - t)
     return n / best
 
 
@@ -93,9 +105,9 @@ def rates_alternating(fns: dict, n: int, repeats: int = 15) -> dict:
     best = dict.fromkeys(fns, np.inf)
     for _ in range(repeats):
         for key, fn in fns.items():
-            t = time.perf_counter()
+            t = time.process_time()
             fn()
-            best[key] = min(best[key], time.perf_counter() - t)
+            best[key] = min(best[key], time.process_time() - t)
     return {key: n / b for key, b in best.items()}
 
 
@@ -109,7 +121,7 @@ def per_direction_hulls(boxes: UncertainBoxes, p: float):
 
 
 def speed_table() -> None:
-    print("\nSpeed (hulls per second, best of repeats, this machine, one process)")
+    print("\nSpeed (hulls per second of CPU time, best of repeats, this machine, one process)")
     boxes = random_boxes(1000)
     corr = correlated(boxes)
     few = boxes[:50]

@@ -5,7 +5,10 @@ Run: ``python benchmarks/bench_synth.py [--frames N]``. Prints frames/s for the 
 (HDL-64E-like) and fast sensors, wall-clock and per CPU second, with the ratio to the
 targets (2 and 5 frames/s on one core, full frame: scene, scan, labels, files), then a
 table of scan statistics: point count, points per ring, range and reflectance
-distributions, zero-reflectance share by range, and height above ground.
+distributions, zero-reflectance share by range, and height above ground; then the
+clutter of the real scans against the simulator's clutter styles (``first``, the
+bundled datasets', and ``dense``): the share of occupied grid cells more than 0.3 m
+above the ground and the mean reflectance of those returns (:func:`clutter_stats`).
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
+from detector.gridmap import GridSpec, fit_ground_plane  # noqa: E402
 from detector.kitti import (  # noqa: E402
     objects_to_velo_boxes,
     points_in_boxes,
@@ -63,6 +67,47 @@ def stats(points: np.ndarray) -> dict:
     return out
 
 
+def clutter_stats(points: np.ndarray, above: float = 0.3) -> tuple[float, float]:
+    """(share, reflectance) of a scan on the detector's front grid (0.16 m cells,
+    x 0-51.2 m, |y| < 25.6 m, heights over the fitted ground plane below 3 m): the share
+    of occupied cells whose highest return lies more than ``above`` [m] above the
+    ground, and the mean reflectance of the returns that do."""
+    spec = GridSpec(ground="plane")
+    p = np.asarray(points, dtype=np.float64)
+    a, b, c = fit_ground_plane(p, spec) or (0.0, 0.0, spec.ground_z)
+    h = p[:, 2] - (a * p[:, 0] + b * p[:, 1] + c)
+    (x0, x1), (y0, y1) = spec.x_range, spec.y_range
+    m = (p[:, 0] >= x0) & (p[:, 0] < x1) & (p[:, 1] >= y0) & (p[:, 1] < y1) & (h < spec.z_max)
+    i = ((p[m, 0] - x0) / spec.cell_size).astype(np.int64)
+    j = ((p[m, 1] - y0) / spec.cell_size).astype(np.int64)
+    cells, inv = np.unique(i * spec.shape[1] + j, return_inverse=True)
+    top = np.full(len(cells), -np.inf)
+    np.maximum.at(top, inv, h[m])
+    return float(np.mean(top > above)), float(np.mean(p[m][h[m] > above, 3]))
+
+
+def clutter_table(frames: int) -> None:
+    """Clutter share and reflectance: each real fixture scan, and the mean (min-max)
+    over ``frames`` seeded synthetic scans per profile and clutter style."""
+    print()
+    print(f"{'scans':26s} {'cells > 0.3 m [%]':>22s} {'their reflectance':>22s}")
+    for f in sorted((FIXTURES / "velodyne").glob("*.bin")):
+        share, refl = clutter_stats(read_velodyne(f))
+        print(f"{'real ' + f.stem:26s} {100 * share:22.1f} {refl:22.3f}")
+    sim = LidarSimulator(LidarConfig())
+    for profile in ("urban", "highway"):
+        for style in ("first", "dense"):
+            rows = []
+            for i in range(frames):
+                rng = frame_rng(7, i)
+                rows.append(clutter_stats(sim.cast(random_scene(rng, profile, style),
+                                                   rng).points))
+            sh, rf = np.asarray(rows).T
+            print(f"{'synth ' + profile + ' ' + style:26s} "
+                  f"{f'{100 * sh.mean():.1f} ({100 * sh.min():.0f}-{100 * sh.max():.0f})':>22s} "
+                  f"{f'{rf.mean():.3f} ({rf.min():.2f}-{rf.max():.2f})':>22s}")
+
+
 def ring_counts(points, beam=None):
     ring = rings(points) if beam is None else beam
     c = np.bincount(ring)
@@ -81,7 +126,14 @@ def speed(frames: int, fast: bool, out: Path) -> tuple[float, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=20)
+    ap.add_argument("--clutter-frames", type=int, default=8,
+                    help="synthetic scans per profile and clutter style in the clutter table")
+    ap.add_argument("--only-clutter", action="store_true",
+                    help="print the clutter table only (no speed or scan statistics)")
     args = ap.parse_args()
+    if args.only_clutter:
+        clutter_table(args.clutter_frames)
+        return
     print(f"{'sensor':10s} {'frames/s':>9s} {'per CPU s':>10s} {'target':>7s} {'ratio':>6s}")
     with tempfile.TemporaryDirectory() as tmp:
         for fast in (False, True):
@@ -112,6 +164,7 @@ def main() -> None:
     for k in keys:
         print(f"{k:24s}" + "".join(f"{str(c[k]):>{w}s}" for c in cols.values()))
     object_points()
+    clutter_table(args.clutter_frames)
 
 
 def object_points() -> None:

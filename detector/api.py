@@ -101,13 +101,7 @@ class Detector:
         pts = check_points(points)
         if pts.shape[0] == 0:
             return Detections.empty()
-        det = self.detect_grid(self._grid(pts, spec), T, mode, spec)
-        if self.settings.min_points > 0 and len(det):
-            from detector.evidence import nonground_point_counts
-
-            det = det.select(nonground_point_counts(pts, det.boxes, spec)
-                             >= self.settings.min_points)
-        return det
+        return self.detect_grid(self._grid(pts, spec), T, mode, spec, points=pts)
 
     def grid(self, points, spec=None) -> torch.Tensor:
         """The grid map (1, C, H, W) of one scan on ``spec`` (default: the training
@@ -115,14 +109,21 @@ class Detector:
         return self._grid(check_points(points), spec or self.spec)
 
     def detect_grid(self, grid: torch.Tensor, T: int = 15, mode: str | None = None,
-                    spec=None) -> Detections:
+                    spec=None, points=None) -> Detections:
         """Detections in a grid map that :meth:`grid` built on the same ``spec``: the
-        second half of :meth:`detect`."""
+        second half of :meth:`detect`. With the scan ``points`` the grid was built
+        from, detections with fewer than ``settings.min_points`` returns off the ground
+        are dropped (:func:`detector.evidence.keep_supported`), as :meth:`detect` does."""
+        from detector.evidence import keep_supported
+
         spec = spec or self.spec
         T, mode = self._passes(T, mode)
         geo = GridGeometry(float(spec.x_range[0]), float(spec.y_range[0]),
                            float(spec.cell_size))
-        return run_inference(self.model, grid.to(self.device), geo, T, mode, self.settings)
+        det = run_inference(self.model, grid.to(self.device), geo, T, mode, self.settings)
+        if points is None:
+            return det
+        return keep_supported(det, check_points(points), spec, self.settings.min_points)
 
     def _passes(self, T, mode) -> tuple[int, MCMode]:
         if isinstance(T, bool) or not isinstance(T, (int, np.integer)) or T < 1:

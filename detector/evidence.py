@@ -3,14 +3,16 @@ footprint holds (``docs/design.md``, post-processing).
 
 A detection with (almost) no returns above the ground is a guess from context, e.g.
 an occlusion shadow shaped like a pedestrian: ``InferenceSettings.min_points`` drops
-those (:meth:`detector.api.Detector.detect_detections`).
+those (:func:`keep_supported`, applied by :meth:`detector.api.Detector.detect_grid`
+whenever the scan is at hand: ``detect``, ``detect_detections`` and the closed-loop
+harness's detector perception alike).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["nonground_point_counts"]
+__all__ = ["nonground_point_counts", "keep_supported"]
 
 
 def nonground_point_counts(points, boxes, spec, clearance: float = 0.2) -> np.ndarray:
@@ -37,3 +39,17 @@ def nonground_point_counts(points, boxes, spec, clearance: float = 0.2) -> np.nd
         out[i] = int(np.sum((np.abs(co * dx + si * dy) <= length / 2)
                             & (np.abs(-si * dx + co * dy) <= width / 2)))
     return out
+
+
+def keep_supported(det, points, spec, min_points: int):
+    """The detections of ``det`` (:class:`detector.inference.Detections`) whose
+    footprint holds at least ``min_points`` returns of the scan ``points`` (M, >=3)
+    off the ground of ``spec`` (:func:`nonground_point_counts`); ``min_points`` 0
+    keeps all."""
+    if isinstance(min_points, bool) or not isinstance(min_points, (int, np.integer)) \
+            or min_points < 0:
+        raise ValueError(f"min_points must be an integer >= 0, got {min_points!r}")
+    if min_points == 0 or len(det) == 0:
+        return det
+    return det.select(np.flatnonzero(nonground_point_counts(points, det.boxes, spec)
+                                     >= min_points))

@@ -47,7 +47,7 @@ from uncertain_objects.metrics import entropy  # one implementation, re-exported
 
 __all__ = ["Detections", "InferenceSettings", "predictive_moments", "swap_axes",
            "canonicalize", "align_to", "entropy", "params_to_boxes_np", "run_inference",
-           "match_passes"]
+           "match_passes", "drop_riders"]
 
 _PASS_SHIFT = 1.0e4  # [m], separates passes in the joint NMS
 _SWAP = np.zeros((6, 6))
@@ -76,7 +76,13 @@ class InferenceSettings:
         each other (the lower score goes) above this IoU (1: never).
     min_points : fewest returns more than 0.2 m above the ground a detection's
         footprint must hold (:mod:`detector.evidence`); applied where the scan is at
-        hand (:meth:`detector.api.Detector.detect_detections`), 0 keeps all.
+        hand (:meth:`detector.api.Detector.detect_grid` given the points), 0 keeps all.
+    rider_ioa : with ``per_class``, a pedestrian detection lying inside a cyclist
+        detection that scores at least as high, by at least this share of its area,
+        is dropped (a cyclist's rider is not a pedestrian); None (the default) keeps
+        them. On the shipped baseline's test frames 0.5 lifts pedestrian AP40 by about
+        3 points and leaves the cyclists' unchanged (``docs/design.md``,
+        post-processing).
     """
 
     score_threshold: float = 0.05
@@ -91,11 +97,14 @@ class InferenceSettings:
     min_points: int = 5
     class_ratio: float = 0.0
     cross_class_iou: float = 1.0
+    rider_ioa: float | None = None
 
     def __post_init__(self):
         if len(self.class_nms_iou) != len(CLASSES):
             raise ValueError(f"class_nms_iou needs one IoU per class {CLASSES}, got "
                              f"{self.class_nms_iou!r}")
+        if self.rider_ioa is not None and not 0 < self.rider_ioa <= 1:
+            raise ValueError(f"rider_ioa must be None or in (0, 1], got {self.rider_ioa!r}")
 
 
 @dataclass
@@ -489,7 +498,24 @@ def _postprocess_passes(passes: list[_Passes], st: InferenceSettings,
     return det.select(keep[np.argsort(-scores[keep], kind="stable")][: st.max_detections])
 
 
-@torch.no_grad()
+def drop_riders(det: Detections, ioa: float | None) -> Detections:
+    """Without the pedestrian detections that lie inside a cyclist detection scoring at
+    least as high, by at least ``ioa`` of their area (``InferenceSettings.rider_ioa``;
+    None keeps all)."""
+    from detector.bev_iou import bev_iou
+
+    ped, cyc = CLASSES.index("Pedestrian"), CLASSES.index("Cyclist")
+    p, c = np.flatnonzero(det.labels == ped), np.flatnonzero(det.labels == cyc)
+    if ioa is None or not len(p) or not len(c):
+        return det
+    b = det.boxes
+    iou = bev_iou(b[p], b[c])
+    area_p, area_c = b[p, 2] * b[p, 3], b[c, 2] * b[c, 3]
+    inside = iou * (area_p[:, None] + area_c[None, :]) / (1 + iou) / area_p[:, None]
+    rider = ((inside >= ioa) & (det.scores[c][None, :] >= det.scores[p][:, None])).any(1)
+    return det.select(np.setdiff1d(np.arange(len(det)), p[rider]))
+
+
 def run_inference(model: TwoStageDetector, grid: torch.Tensor, geo: GridGeometry, T: int,
                   mode: MCMode | str, settings: InferenceSettings | None = None
                   ) -> Detections:
@@ -499,6 +525,13 @@ def run_inference(model: TwoStageDetector, grid: torch.Tensor, geo: GridGeometry
     dropout. Returns :class:`Detections` in the grid's sensor frame.
     """
     st = settings or InferenceSettings()
+    det = _run_inference(model, grid, geo, T, mode, st)
+    return drop_riders(det, st.rider_ioa) if st.per_class else det
+
+
+@torch.no_grad()
+def _run_inference(model: TwoStageDetector, grid: torch.Tensor, geo: GridGeometry, T: int,
+                   mode: MCMode | str, st: InferenceSettings) -> Detections:
     mode = MCMode.parse(mode)
     if isinstance(T, bool) or not isinstance(T, (int, np.integer)) or T < 1:
         raise ValueError(f"T must be an integer >= 1, got {T!r}")

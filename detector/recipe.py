@@ -1,4 +1,5 @@
-"""Training recipes: the first one (the weights bundled first) and the small-object one.
+"""Training recipes: the first one (the weights bundled first), the small-object one and
+its opt-in successor against class confusion and clutter.
 
 A recipe fixes what the network looks like beyond its configuration (a fine branch in
 the head, per-class regression), which labels count, how RoIs are labelled and how
@@ -16,6 +17,18 @@ is the recipe for pedestrians and cyclists:
 - frames get pedestrians and cyclists pasted from other frames (:mod:`detector.paste`)
   and a global scaling in [0.95, 1.05] on top of rotation and mirroring;
 - the height layers are measured over a fitted ground plane instead of a flat ground.
+
+``small_objects_nested`` (opt-in, ``--recipe small_objects_nested``; the same network,
+so it fine-tunes from the shipped baseline) adds what the shipped baseline's errors on
+the test frames call for (``docs/design.md``, detector training):
+
+- nested RoIs are foreground (``TargetRule.nested_ioa``): a pedestrian-sized RoI
+  inside a cyclist is taught "cyclist", a cyclist-sized one around a pedestrian
+  "pedestrian" (the default rule ignores them, and the confusion between the two
+  classes made half of their confident false positives);
+- a share ``clutter_crops`` of the training crops is centred on compact unlabelled
+  obstacles (:mod:`detector.hard_negatives`: trunks, poles, bins, cabinets), the
+  clutter behind most of the other pedestrian false positives.
 """
 
 from __future__ import annotations
@@ -41,6 +54,11 @@ class Recipe:
     ground: str = "flat"
     scale: float = 0.0
     paste: int = 0
+    clutter_crops: float = 0.0
+
+    def __post_init__(self):
+        if not 0 <= self.clutter_crops <= 1:
+            raise ValueError(f"clutter_crops must be in [0, 1], got {self.clutter_crops!r}")
 
     def model_kwargs(self) -> dict:
         """The TwoStageDetector arguments the recipe sets."""
@@ -52,6 +70,9 @@ RECIPES = {r.name: r for r in (
     Recipe("small_objects", rule=TargetRule(), min_points=5,
            ignore_types=("Van", "Person_sitting"), jitter=2, fine=20, per_class_reg=True,
            ground="plane", scale=0.05, paste=4),
+    Recipe("small_objects_nested", rule=TargetRule(nested_ioa=0.8), min_points=5,
+           ignore_types=("Van", "Person_sitting"), jitter=2, fine=20, per_class_reg=True,
+           ground="plane", scale=0.05, paste=4, clutter_crops=0.3),
 )}
 
 

@@ -128,20 +128,27 @@ def _in_window(boxes: np.ndarray, x0: float, x1: float, y0: float, y1: float) ->
 
 
 def _crop_origin(boxes: np.ndarray, labels: np.ndarray, spec, st: TrainSettings,
-                 rng: np.random.Generator) -> tuple[int, int]:
+                 rng: np.random.Generator, clutter: np.ndarray | None = None
+                 ) -> tuple[int, int]:
     """Crop corner (row, column) [cells], multiples of 8. With probability
     ``st.focus`` the crop holds an object drawn with weights ``st.class_weights`` (so
-    rare classes are seen), else it is uniform over the map."""
+    rare classes are seen), else it is uniform over the map; ``clutter`` (K, 2), when
+    given, holds centres of hard negatives one of which the crop holds instead."""
     h, w = spec.shape
     n_r, n_c = (h - st.crop) // 8, (w - st.crop) // 8
     cell = spec.cell_size
     inside = _in_window(boxes, spec.x_range[0] + 1, spec.x_range[1] - 1,
                         spec.y_range[0] + 1, spec.y_range[1] - 1)
-    if inside.any() and rng.random() < st.focus:
+    centre = None
+    if clutter is not None and len(clutter):
+        centre = clutter[int(rng.integers(len(clutter)))]
+    elif inside.any() and rng.random() < st.focus:
         wts = np.asarray(st.class_weights, dtype=np.float64)[labels] * inside
         k = int(rng.choice(len(boxes), p=wts / wts.sum()))
-        i = (boxes[k, 0] - spec.x_range[0]) / cell  # the object's cell
-        j = (boxes[k, 1] - spec.y_range[0]) / cell
+        centre = boxes[k, :2]
+    if centre is not None:
+        i = (centre[0] - spec.x_range[0]) / cell  # the object's cell
+        j = (centre[1] - spec.y_range[0]) / cell
         margin = 16  # cells kept between the object centre and the crop edge
         lo_r, hi_r = max(0, (i - st.crop + margin) / 8), min(n_r, (i - margin) / 8)
         lo_c, hi_c = max(0, (j - st.crop + margin) / 8), min(n_c, (j - margin) / 8)
@@ -188,12 +195,17 @@ def _sample(ds, index: int, spec, st: TrainSettings, rng: np.random.Generator, b
         pts[:, :2] *= f
         boxes[:, :4] *= f
     ignored = boxes[labels < 0]
+    clutter = None
+    if recipe.clutter_crops and rng.random() < recipe.clutter_crops:
+        from detector.hard_negatives import compact_obstacles
+
+        clutter = compact_obstacles(pts, boxes, spec)
     boxes, labels = boxes[labels >= 0], labels[labels >= 0]
     grid = build_gridmap(pts, spec)
     h, w = spec.shape
     r0 = c0 = 0
     if st.crop and st.crop < min(h, w):
-        r0, c0 = _crop_origin(boxes, labels, spec, st, rng)
+        r0, c0 = _crop_origin(boxes, labels, spec, st, rng, clutter)
         grid = grid[:, r0:r0 + st.crop, c0:c0 + st.crop]
     hh, ww = grid.shape[1:]
     cell = spec.cell_size

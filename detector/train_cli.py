@@ -51,8 +51,10 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--threads", type=int_at_least(1), default=1, help="torch CPU threads")
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto",
                    help="torch device; auto takes cuda when torch sees one")
-    p.add_argument("--recipe", choices=("small_objects", "first"), default="small_objects",
-                   help="training recipe: small_objects (default) or first (the first "
+    p.add_argument("--recipe", choices=("small_objects", "small_objects_nested", "first"),
+                   default="small_objects",
+                   help="training recipe: small_objects (default), small_objects_nested "
+                        "(nested RoIs labelled, crops on clutter) or first (the first "
                         "bundled weights')")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 

@@ -28,8 +28,11 @@ def _list(kind):
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("action", nargs="?", choices=("run", "sweep"), default="run",
-                   help="run: one setting (default); sweep: every combination of the lists")
+    p.add_argument("action", nargs="?", choices=("run", "sweep", "horizon"), default="run",
+                   help="run: one setting (default); sweep: every combination of the lists; "
+                   "horizon: held-out coverage of each --hull's forecast hulls per horizon "
+                   "step (the calibrated hull fitted on other held-out episodes), "
+                   "--episodes scored")
     p.add_argument("--scenario", type=_list(str), default=["cruise"],
                    help="cruise | dense | cut_in | braking_lead | aggressive (a list: every "
                    "setting runs on each; the scene options below default to the "
@@ -89,6 +92,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="detector perception: detections below this score are dropped")
     p.add_argument("--lidar", default="default", choices=("default", "fast"),
                    help="detector perception: the training sensor or a quicker 32-beam one")
+    p.add_argument("--forecast", default="constant",
+                   help="track forecast over the horizon: constant (the tracker's white-noise "
+                   "acceleration, q = 0.5 on both axes), fitted (the bundled fit of each "
+                   "scenario's traffic: longitudinal and lateral noise apart, with lane "
+                   "changes) or the path of a fit written by python -m "
+                   "sim_harness.forecast_fit")
+    p.add_argument("--risk-allocation", default="uniform", choices=("uniform", "linear"),
+                   help="the plan's miss budget over the horizon: uniform (level p at every "
+                   "check step) or linear (near steps higher levels, far steps lower, "
+                   "the same total)")
+    p.add_argument("--hard-horizon", type=float_in(0.0, 60.0, lo_open=True), default=None,
+                   help="conflicts up to this time ahead block a candidate [s]; later ones "
+                   "cost progress (default: the whole horizon)")
+    p.add_argument("--lateral-noise", type=float_in(0.0, 100.0, lo_open=True), default=None,
+                   help="the tracker's process noise across the road [m^2/s^3] (default: "
+                   "the same as along it, 0.5)")
+    p.add_argument("--ignore-beside", action="store_true",
+                   help="conflicts with a vehicle beside the ego that every candidate has "
+                   "(braking cannot avoid them) do not block")
     p.add_argument("--risk-top-k", type=int, default=3,
                    help="safe candidates scored with risk_bound (0: none, 1: report only, "
                    "default 3)")
@@ -123,9 +145,33 @@ def _base_config(args: argparse.Namespace, scenario: str = "cruise"):
     except ValueError as exc:
         raise CommandError(str(exc)) from None
     faults = FaultConfig.standard() if args.faults else FaultConfig()
-    planner = replace(base.planner, risk_top_k=args.risk_top_k)
+    planner = replace(base.planner, risk_top_k=args.risk_top_k,
+                      risk_allocation=args.risk_allocation, hard_horizon_s=args.hard_horizon,
+                      ignore_unavoidable_beside=args.ignore_beside)
+    tracker = replace(base.tracker, forecast=_forecast(args.forecast, scenario),
+                      lateral_noise=args.lateral_noise)
     return replace(base, env=env, faults=faults, perception=args.perception, planner=planner,
-                   detector=detector, scenario=scenario)
+                   detector=detector, scenario=scenario, tracker=tracker)
+
+
+def _forecast(text: str, scenario: str):
+    """``--forecast``: None (constant), the scenario's bundled fit, or a fit file."""
+    from pathlib import Path
+
+    from sim_harness.forecast_model import ForecastFit, bundled_fit
+
+    if text == "constant":
+        return None
+    try:
+        if text == "fitted":
+            return bundled_fit(scenario)
+        path = Path(text)
+        if not path.is_file():
+            raise ValueError(f"--forecast must be constant, fitted or a fit file; no file "
+                             f"{text!r}")
+        return ForecastFit.from_json(path)
+    except (ValueError, OSError, TypeError, KeyError) as exc:
+        raise CommandError(str(exc)) from None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -151,6 +197,8 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(f"--scenario must name distinct scenarios, got {args.scenario}")
     bases = [_base_config(args, name) for name in args.scenario]
     base = bases[0]
+    if args.action == "horizon":
+        return _horizon(args, bases)
     settings = [s for b in bases for s in build_settings(b, args.hull, args.p,
                                                          args.miscalibration,
                                                          peers=not args.no_peers,
@@ -183,6 +231,37 @@ def run(args: argparse.Namespace) -> int:
               f"progress vs oracle {prog_txt}")
     plot = ", pareto.png" if (args.out / "pareto.png").is_file() else ""
     print(f"wrote {args.out}/episodes.csv, summary.json, report.md{plot}")
+    return 0
+
+
+def _horizon(args: argparse.Namespace, bases) -> int:
+    from dataclasses import replace
+
+    from sim_harness.config import HULL_METHODS
+    from sim_harness.horizon_report import horizon_table, write_horizon
+
+    if len(args.miscalibration) != 1 or len(args.p) != 1 or len(args.latency) != 1:
+        raise CommandError("sim horizon scores one setting: give one --p, --miscalibration "
+                           "and --latency (and a --hull list)")
+    if args.perception == "oracle":
+        raise CommandError("sim horizon needs uncertain perception (noise or detector)")
+    bad = [h for h in args.hull if h not in HULL_METHODS]
+    if bad:
+        raise CommandError(f"--hull must name {', '.join(HULL_METHODS)}; got {bad}")
+    for base in bases:
+        cfg = replace(base, noise=replace(base.noise, miscalibration=args.miscalibration[0]),
+                      latency_s=args.latency[0], planner=replace(base.planner, p=args.p[0]))
+        out = args.out / cfg.scenario if len(bases) > 1 else args.out
+        try:
+            res = horizon_table(cfg, args.hull, args.episodes)
+        except ValueError as exc:
+            raise CommandError(str(exc)) from None
+        paths = write_horizon(out, res)
+        for m in args.hull:
+            cov = res[m]["coverage"]
+            print(f"{cfg.scenario} {m:<11} coverage per step "
+                  + " ".join(f"{c:.3f}" for c in cov))
+        print(f"wrote {', '.join(str(p) for p in paths)}")
     return 0
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, replace
 
+from sim_harness.forecast_model import ForecastFit
 from uncertain_objects import HullMethod
 
 ENV_IDS = ("highway-fast-v0", "highway-v0")
@@ -22,6 +23,8 @@ HULL_METHODS = tuple(m.value for m in HullMethod)
 #: The scenarios' names, the keys of :data:`sim_harness.scenarios.SCENARIOS` (named here
 #: because the scenarios' configs import this module).
 SCENARIO_NAMES = ("cruise", "dense", "cut_in", "braking_lead", "aggressive")
+#: How the planner spreads its miss budget over the horizon (:class:`PlannerConfig`).
+RISK_ALLOCATIONS = ("uniform", "linear")
 
 
 def _choice(name: str, value: str, choices: tuple[str, ...]) -> str:
@@ -153,6 +156,16 @@ class TrackerConfig:
         detection's (:func:`sim_harness.tracker.position_floor`): for detectors whose
         errors repeat from frame to frame (a lidar detector sees a car's same near side
         in consecutive scans), which the filter's averaging would otherwise hide.
+    lateral_noise : the filter's spectral density across the road [m^2/s^3] (None:
+        ``process_noise`` on both axes). Highway traffic accelerates far less across
+        the road than along it, so a smaller lateral density gives a steadier lateral
+        velocity and narrower forecasts; it must still follow a lane change
+        (about 1 m/s^2 across the road for 2-3 s) within the gate.
+    forecast : the forecast over the planning horizon (:func:`sim_harness.forecast.
+        predict_tracks`): None (default) predicts with the filter's own white-noise
+        model at ``process_noise``; a :class:`~sim_harness.forecast_fit.ForecastFit`
+        adds the fitted traffic's longitudinal and lateral (lane-change) forecast
+        error to each track's estimation uncertainty instead.
     """
 
     process_noise: float = 0.5
@@ -162,9 +175,16 @@ class TrackerConfig:
     confirm_hits: int = 3
     min_measurement_std: float = 0.1
     position_floor: bool = False
+    forecast: ForecastFit | None = None
+    lateral_noise: float | None = None
 
     def __post_init__(self) -> None:
         _positive("process_noise", self.process_noise)
+        if self.lateral_noise is not None:
+            _positive("lateral_noise", self.lateral_noise)
+        if self.forecast is not None and not isinstance(self.forecast, ForecastFit):
+            raise ValueError(f"forecast must be a ForecastFit or None, got "
+                             f"{type(self.forecast).__name__}")
         _positive("gate_chi2", self.gate_chi2)
         _positive("birth_speed_std", self.birth_speed_std)
         if not (self.min_measurement_std >= 0):
@@ -172,6 +192,14 @@ class TrackerConfig:
                              f"{self.min_measurement_std!r}")
         if self.max_misses < 0:
             raise ValueError(f"max_misses must be >= 0, got {self.max_misses!r}")
+
+
+    @property
+    def noise(self):
+        """The filter's spectral density: one number, or (along, across) the road."""
+        if self.lateral_noise is None:
+            return self.process_noise
+        return (self.process_noise, self.lateral_noise)
 
 
 @dataclass(frozen=True)
@@ -200,6 +228,23 @@ class PlannerConfig:
     mc_samples : Monte Carlo samples per hull of the sampled and paper methods (the
         library defaults, 1062 at p = 0.95 and 10000, cost too much per planning step; fewer
         samples make sampled hulls larger, never less covering, at the same delta).
+    risk_allocation : how the plan's miss budget, ``J (1 - p)`` over the J check steps,
+        is spread over them (:func:`sim_harness.risk_allocation.horizon_levels`):
+        ``uniform`` (default: level p at every step) or ``linear`` (a step's miss
+        probability proportional to its time ahead, so near steps get higher levels and
+        far ones, which are replanned before they come, lower levels).
+    hard_horizon_s : conflicts up to this time ahead make a candidate unsafe [s] (None:
+        the whole horizon); a conflict later only costs ``far_conflict_cost`` metres of
+        progress per check interval, since the plan is replanned every
+        ``replan_every`` steps long before it gets there. The QP's gaps come from the
+        hulls within this time too.
+    far_conflict_cost : see ``hard_horizon_s`` [m].
+    ignore_unavoidable_beside : conflicts with a vehicle beside the ego (its mean box
+        outside the ego's lane band) that every candidate has, the stop included, do
+        not block (:meth:`sim_harness.planner.Planner.unavoidable_beside`): wide hulls
+        of neighbours under poor perception would otherwise make the ego brake, which
+        cannot avoid them; the speed QP then takes its gaps from the leads only (mean
+        box in the ego's band).
     """
 
     hull: str = "joint"
@@ -218,14 +263,23 @@ class PlannerConfig:
     risk_top_k: int = 3
     n_directions: int = 32
     mc_samples: int = 1000
+    risk_allocation: str = "uniform"
+    hard_horizon_s: float | None = None
+    far_conflict_cost: float = 10.0
+    ignore_unavoidable_beside: bool = False
 
     def __post_init__(self) -> None:
         _choice("hull", self.hull, HULL_METHODS)
+        _choice("risk_allocation", self.risk_allocation, RISK_ALLOCATIONS)
         if not (0.0 < self.p < 1.0):
             raise ValueError(f"p must lie in (0, 1), got {self.p!r}")
         for name in ("horizon_s", "check_dt", "max_speed", "accel_max", "brake_comfort",
                      "brake_max"):
             _positive(name, getattr(self, name))
+        if self.hard_horizon_s is not None:
+            _positive("hard_horizon_s", self.hard_horizon_s)
+        if not (self.far_conflict_cost >= 0):
+            raise ValueError(f"far_conflict_cost must be >= 0, got {self.far_conflict_cost!r}")
         if self.replan_every < 1:
             raise ValueError(f"replan_every must be >= 1, got {self.replan_every!r}")
 

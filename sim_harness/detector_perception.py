@@ -6,8 +6,10 @@ road 1.73 m below the sensor, with its lane lines), the data pipeline's
 :class:`~detector.synth.LidarSimulator` casts the training sensor's rays, the grid map
 is built on the 360-degree spec (:meth:`detector.gridmap.GridSpec.surround` with the
 detector's own layer settings), and the detector's uncertain boxes are turned into the
-road frame (``frame="road"``, the sensor origin at the ego). Each detection is matched
-to a true vehicle by the project's matching rule
+road frame (``frame="road"``, the sensor origin at the ego). As in
+:meth:`detector.api.Detector.detect`, detections with fewer than the detector's
+``settings.min_points`` returns off the ground are dropped (:mod:`detector.evidence`).
+Each detection is matched to a true vehicle by the project's matching rule
 (:func:`uncertain_objects.match_detections`) for the metrics only (``ids``).
 
 With the ``calibrated`` hull the planner's hulls use the detector's calibrator
@@ -138,7 +140,9 @@ class DetectorPerception:
         # a seed gives the same episode, without touching the caller's torch state
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(int(rng.integers(2**62)))
-            found = det.detect_grid(grid, s.passes, s.mode, self.spec)
+            # the scan goes along so that the evidence filter (>= min_points returns
+            # off the ground, the detector's settings) acts as in Detector.detect
+            found = det.detect_grid(grid, s.passes, s.mode, self.spec, points=points)
         found = found.select(np.flatnonzero(found.scores >= s.min_score))
         boxes = found.to_uncertain_boxes()
         self.timings["detector"] += clock() - t

@@ -26,6 +26,8 @@ from sim_harness.env_adapter import HighwayAdapter, Scene
 from sim_harness.errors import HullUnavailable
 from sim_harness.faults import FaultCounts, FaultInjector, guarded_detect
 from sim_harness.forecast import predict_tracks
+from sim_harness.forecast_model import forecast_label
+from sim_harness.horizon_calibration import fit_horizon_calibration
 from sim_harness.latency import DelayLine
 from sim_harness.metrics import EpisodeMetrics
 from sim_harness.perception import make_perception
@@ -101,7 +103,11 @@ def run_episode(cfg: SimConfig, seed: int, record: bool = False,
     check_hull_method(cfg.planner.hull, cfg.perception)
     calibrator = None
     if cfg.policy != "idm" and cfg.planner.hull == "calibrated":
-        calibrator = fit_calibration(cfg)
+        # noise: one calibration per check time, on track forecasts; detector: the
+        # detector's own (a horizon fit costs minutes of detector time per setting;
+        # ``sim horizon --perception detector`` measures one)
+        calibrator = (fit_calibration(cfg) if cfg.perception == "detector"
+                      else fit_horizon_calibration(cfg))
     timings = dict.fromkeys(STAGES, 0.0)
     clock = time.perf_counter
     t0 = clock()
@@ -178,8 +184,8 @@ def run_episode(cfg: SimConfig, seed: int, record: bool = False,
             timings["planner"] += clock() - t
         elif replan:
             t = clock()
-            preds = predict_tracks(tracks, times, cfg.tracker.process_noise,
-                                   origin=scene.ego[:2])
+            preds = predict_tracks(tracks, times, cfg.tracker.noise,
+                                   origin=scene.ego[:2], forecast=cfg.tracker.forecast)
             timings["prediction"] += clock() - t
             t = clock()
             plan = planner.plan(scene.ego, scene.ego_length, scene.ego_width, scene.lanes_y,
@@ -233,6 +239,7 @@ def _row(cfg: SimConfig, seed: int, metrics: EpisodeMetrics, counts: FaultCounts
         "miscalibration": cfg.noise.miscalibration,
         "latency_s": cfg.latency_s,
         "seed": int(seed),
+        "forecast": forecast_label(cfg.tracker.forecast),
     }
     row.update(metrics.row())
     row.update(counts.row())

@@ -31,20 +31,30 @@ Frames: road frame, x along the road, y to the left [m].
 from __future__ import annotations
 
 import argparse
-import json
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 
-FORMAT_VERSION = 1
+from sim_harness.forecast_model import (  # noqa: F401  (the fit's model, re-exported)
+    BUNDLED_DIR,
+    FORMAT_VERSION,
+    MODELS,
+    Z95,
+    ForecastFit,
+    as_times,
+    bundled_fit,
+    constant_q_covariance,
+    forecast_label,
+    interp_steps,
+    mixture,
+    predicted_covariance,
+)
+
 #: The horizon the planner forecasts over [s].
 HORIZON_S = 3.2
 #: A vehicle further than this from its lane's centre is still changing lane [m].
 SETTLED_OFFSET = 0.5
-#: The z of a two-sided 95 % Gaussian interval.
-Z95 = 1.959963984540054
 
 
 @dataclass(frozen=True)
@@ -130,46 +140,6 @@ def extrapolation_errors(tracks: Sequence, horizon_steps: int) -> tuple[Errors, 
     return out, exposure, starts
 
 
-@dataclass(frozen=True)
-class ForecastFit:
-    """The fitted forecast (see the module docstring).
-
-    Attributes
-    ----------
-    q_lon, q_lat : spectral densities [m^2/s^3]. lane_change_rate : [1/s].
-    taus : (K,) horizon times [s]. lane_change_share : (K,) share of windows with a
-    lane change. lane_change_m2 : (K,) mean squared lateral error of those [m^2].
-    lon_std, lat_std : (K,) empirical RMS errors [m]. lon_p95, lat_p95 : (K,) 95th
-    percentiles of the absolute errors [m]. windows : (K,) windows per step.
-    source : what the fit was made on.
-    """
-
-    q_lon: float
-    q_lat: float
-    lane_change_rate: float
-    taus: tuple[float, ...]
-    lane_change_share: tuple[float, ...]
-    lane_change_m2: tuple[float, ...]
-    lon_std: tuple[float, ...]
-    lat_std: tuple[float, ...]
-    lon_p95: tuple[float, ...]
-    lat_p95: tuple[float, ...]
-    windows: tuple[int, ...]
-    source: str = ""
-
-    def to_json(self, path: str | Path) -> None:
-        """Write the fit (format version :data:`FORMAT_VERSION`)."""
-        d = {"format_version": FORMAT_VERSION, **asdict(self)}
-        Path(path).write_text(json.dumps(d, indent=1) + "\n")
-
-    @classmethod
-    def from_json(cls, path: str | Path) -> ForecastFit:
-        d = json.loads(Path(path).read_text())
-        if d.pop("format_version", None) != FORMAT_VERSION:
-            raise ValueError(f"{path}: not a forecast fit of format {FORMAT_VERSION}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
-
-
 def _density(errors: list[np.ndarray], taus: np.ndarray) -> float:
     """Pooled estimate ``sum e^2 / sum tau^3 / 3`` over every window of every step."""
     num = sum(float(np.sum(e ** 2)) for e in errors)
@@ -204,68 +174,6 @@ def fit(errors: Errors, exposure_s: float, lane_change_starts: int,
         lon_std=tuple(rms(e) for e in errors.lon), lat_std=tuple(rms(e) for e in errors.lat),
         lon_p95=tuple(p95(e) for e in errors.lon), lat_p95=tuple(p95(e) for e in errors.lat),
         windows=tuple(int(x) for x in n), source=source)
-
-
-def _interp(fit: ForecastFit, values, times: np.ndarray) -> np.ndarray:
-    """Linear in tau from 0 at tau = 0 through the fitted steps, held beyond the last."""
-    return np.interp(times, np.concatenate([[0.0], fit.taus]),
-                     np.concatenate([[0.0], np.asarray(values, dtype=np.float64)]))
-
-
-def mixture(fit: ForecastFit, times) -> tuple[np.ndarray, np.ndarray]:
-    """The lateral modes per horizon time: weights and variances (T, 2) [-, m^2].
-
-    Column 0 keeps the lane (white-noise acceleration at ``q_lat``), column 1 changes
-    lane (zero-mean, the fitted second moment: left and right alike on average).
-    """
-    t = _times(times)
-    share = np.clip(_interp(fit, fit.lane_change_share, t), 0.0, 1.0)
-    keep_var = fit.q_lat * t ** 3 / 3.0
-    change_var = np.maximum(_interp(fit, fit.lane_change_m2, t), keep_var)
-    return np.stack([1.0 - share, share], -1), np.stack([keep_var, change_var], -1)
-
-
-MODELS = ("mixture", "quantile")
-
-
-def predicted_covariance(fit: ForecastFit, times, model: str = "mixture") -> np.ndarray:
-    """Position covariance (T, 2, 2) [m^2] of the forecast error at ``times`` [s].
-
-    ``mixture``: longitudinal ``q_lon tau^3 / 3``, lateral the moment-matched mixture
-    of :func:`mixture`. ``quantile``: per horizon step, the Gaussian whose 95 % interval
-    is the fitted 95th percentile on each axis (``p95 / 1.96``; interpolated in tau),
-    a per-step calibration of the same errors. Add the track's own propagated
-    covariance for a track forecast.
-    """
-    t = _times(times)
-    cov = np.zeros((t.size, 2, 2))
-    if model == "mixture":
-        w, v = mixture(fit, t)
-        cov[:, 0, 0] = fit.q_lon * t ** 3 / 3.0
-        cov[:, 1, 1] = np.sum(w * v, axis=-1)
-    elif model == "quantile":
-        cov[:, 0, 0] = (_interp(fit, fit.lon_p95, t) / Z95) ** 2
-        cov[:, 1, 1] = (_interp(fit, fit.lat_p95, t) / Z95) ** 2
-    else:
-        raise ValueError(f"model must be one of {', '.join(MODELS)}; got {model!r}")
-    return cov
-
-
-def constant_q_covariance(q: float, times) -> np.ndarray:
-    """The tracker's forecast error covariance (T, 2, 2): ``q tau^3 / 3`` on both axes."""
-    if not q > 0:
-        raise ValueError(f"q must be positive, got {q!r}")
-    t = _times(times)
-    cov = np.zeros((t.size, 2, 2))
-    cov[:, 0, 0] = cov[:, 1, 1] = q * t ** 3 / 3.0
-    return cov
-
-
-def _times(times) -> np.ndarray:
-    t = np.atleast_1d(np.asarray(times, dtype=np.float64))
-    if t.ndim != 1 or np.any(~np.isfinite(t)) or np.any(t < 0):
-        raise ValueError(f"times must be finite and >= 0, got {times!r}")
-    return t
 
 
 def half_widths(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

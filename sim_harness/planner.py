@@ -21,6 +21,7 @@ import numpy as np
 
 from sim_harness.config import EnvConfig, PlannerConfig
 from sim_harness.controller import Rollout, rollout, speed_profile
+from sim_harness.risk_allocation import horizon_levels
 from sim_harness.speed_qp import NO_GAP, SpeedQP
 from uncertain_objects import CollisionChecker, Hulls, UncertainBoxes, confidence_hulls, risk_bound
 from uncertain_objects.boxes import box_corners
@@ -93,8 +94,10 @@ class Planner:
     cfg : planner settings (hull method, level p, horizon, limits).
     env : the scene's timing (policy step and integration substeps).
     rng : randomness for the sampled and paper hull methods.
-    calibrator : the :class:`uncertain_objects.Calibrator` of the ``calibrated`` hull
-        method (required for it).
+    calibrator : the ``calibrated`` hull method's calibrator (required for it): a
+        :class:`~sim_harness.horizon_calibration.HorizonCalibrator` (one per horizon
+        step, fitted on track forecasts; what episodes use) or one
+        :class:`uncertain_objects.Calibrator` for every step.
     """
 
     def __init__(self, cfg: PlannerConfig, env: EnvConfig,
@@ -117,6 +120,10 @@ class Planner:
         if cfg.hull == "calibrated" and calibrator is None:
             raise ValueError("hull 'calibrated' needs a calibrator")
         self.calibrator = calibrator
+        self.levels = horizon_levels(cfg.p, cfg.check_dt, self.J, cfg.risk_allocation)
+        #: check intervals whose conflicts block a candidate (the rest cost progress)
+        self.n_hard = self.J if cfg.hard_horizon_s is None else min(
+            self.J, max(1, int(np.ceil(cfg.hard_horizon_s / cfg.check_dt - 1e-9))))
 
     @property
     def check_times(self) -> np.ndarray:
@@ -168,23 +175,62 @@ class Planner:
         checker = CollisionChecker([o if isinstance(o, Hulls) else list(o) for o in obstacles])
         return np.asarray(checker.query_trajectories(ego).by_step, dtype=bool)
 
+    def conflict_hits(self, ego: list[list[np.ndarray]], obstacles: list
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`conflicts` and, per candidate, interval and obstacle, whether they meet
+        (C, J, M), M the obstacles per interval (the same tracks in each)."""
+        n_obj = max((len(o) for o in obstacles), default=0)
+        per = np.zeros((len(ego), len(obstacles), n_obj), dtype=bool)
+        if len(ego) == 0 or n_obj == 0:
+            return per.any(axis=2), per
+        checker = CollisionChecker([o if isinstance(o, Hulls) else list(o) for o in obstacles])
+        res = checker.query_trajectories(ego)
+        for c, hits in enumerate(res.hits):
+            for j, m in hits:
+                per[c, int(j), int(m)] = True
+        return np.asarray(res.by_step, dtype=bool), per
+
+    def unavoidable_beside(self, per: np.ndarray, predictions: list[UncertainBoxes],
+                           near: list[int], ego: np.ndarray, width: float) -> np.ndarray:
+        """(J, M) conflicts with a vehicle beside the ego that every candidate has, the
+        stop in lane included: no choice avoids them (braking does not move a vehicle
+        beside), so they should not make the planner brake.
+
+        A vehicle is beside when its predicted mean box at both ends of the interval
+        lies outside the ego's lane band (lateral offset from the ego now of more than
+        half the two widths): a cut-in that enters the band is a conflict like any
+        other.
+        """
+        shared = per.all(axis=0)  # (J, M)
+        if not shared.any():
+            return shared
+        y = np.stack([b.mean[near, 1] for b in predictions])  # (J + 1, M)
+        w = np.stack([b.width[near] for b in predictions])
+        outside = np.abs(y - ego[1]) > 0.5 * (width + w)
+        return shared & outside[:-1] & outside[1:]
+
     # -- planning ---------------------------------------------------------------------
     def candidates(self, ego: np.ndarray, lanes_y: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Target lanes (C,), lane centres (C,) and speed references (C, K).
 
         Every lane (current, left, right) at every target speed, plus a comfortable
-        stop in the current lane.
+        stop in the current lane and, last, a stop at full braking (``brake_max``): the
+        choice when a lead brakes harder than the comfortable stop can answer (it makes
+        the least progress, so it is driven only when every gentler candidate is
+        blocked).
         """
         cur = int(np.argmin(np.abs(lanes_y - ego[1])))
         lanes = [ln for ln in (cur, cur - 1, cur + 1) if 0 <= ln < lanes_y.size]
         speeds = np.clip(ego[3] + np.asarray(self.cfg.speed_deltas), 0.0, self.cfg.max_speed)
         speeds = np.unique(np.round(speeds, 6))
-        lane_idx = np.r_[np.repeat(lanes, speeds.size), cur]
+        lane_idx = np.r_[np.repeat(lanes, speeds.size), cur, cur]
         targets = np.r_[np.tile(speeds, len(lanes)), 0.0]  # plus: stop in the lane
         v_ref = speed_profile(ego[3], targets, self.K, self.dt, self.cfg.accel_max,
                               self.cfg.brake_comfort)
-        return lane_idx, lanes_y[lane_idx], v_ref
+        hard = np.maximum(ego[3] - self.cfg.brake_max * self.dt * np.arange(1, self.K + 1),
+                          0.0)
+        return lane_idx, lanes_y[lane_idx], np.vstack([v_ref, hard[None]])
 
     def hull_options(self) -> dict:
         """The options of :func:`uncertain_objects.confidence_hulls` for the setting."""
@@ -199,9 +245,41 @@ class Planner:
             opts["calibrator"] = self.calibrator
         return opts
 
-    def hulls(self, boxes: UncertainBoxes) -> Hulls:
-        """The setting's confidence hulls of some boxes (one library call)."""
-        return confidence_hulls(boxes, self.cfg.p, self.cfg.hull, **self.hull_options())
+    def hulls(self, boxes: UncertainBoxes, step: int | None = None) -> Hulls:
+        """The setting's confidence hulls of some boxes (one library call); ``step``:
+        the horizon step the boxes are forecast to, which picks the calibrator of a
+        :class:`~sim_harness.horizon_calibration.HorizonCalibrator`."""
+        opts = self.hull_options()
+        if self.per_step and step is None:
+            raise ValueError("hulls that differ by horizon step need the boxes' step")
+        if "calibrator" in opts and hasattr(opts["calibrator"], "at"):
+            opts["calibrator"] = opts["calibrator"].at(step)
+        p = self.cfg.p if step is None else float(self.levels[step])
+        return confidence_hulls(boxes, p, self.cfg.hull, **opts)
+
+    @property
+    def per_step(self) -> bool:
+        """Whether the hulls depend on the horizon step: a horizon calibrator, or a
+        level per step (:attr:`levels`, the risk allocation)."""
+        return (self.cfg.hull == "calibrated" and hasattr(self.calibrator, "at")) \
+            or bool(np.any(self.levels != self.cfg.p))
+
+    def step_hulls(self, predictions: list[UncertainBoxes], near: list[int]
+                   ) -> tuple[list[Hulls], list[Hulls]]:
+        """Every track's hulls now and at the horizon's end, and the ``near`` tracks'
+        hulls at the check times between."""
+        if self.per_step:
+            ends = [self.hulls(predictions[0], 0), self.hulls(predictions[-1], self.J)]
+            mid = [self.hulls(b[near], j) for j, b in enumerate(predictions[1:-1], start=1)]
+            return ends, mid
+        # One library call for all hulls: its per-call cost dominates at this size.
+        n_obj = len(predictions[0])
+        flat = self.hulls(UncertainBoxes.concatenate(
+            [predictions[0], predictions[-1]] + [b[near] for b in predictions[1:-1]]))
+        ends = [flat[:n_obj], flat[n_obj:2 * n_obj]]
+        m = len(near)
+        mid = [flat[2 * n_obj + j * m: 2 * n_obj + (j + 1) * m] for j in range(self.J - 1)]
+        return ends, mid
 
     def plan(self, ego: np.ndarray, ego_length: float, ego_width: float, lanes_y: np.ndarray,
              predictions: list[UncertainBoxes], true_corners: np.ndarray | None = None) -> Plan:
@@ -223,16 +301,16 @@ class Planner:
         # Objects within reach, judged on their mean boxes (hulls are built for them only,
         # except now and at the horizon's end, which the metrics score for every track).
         near = self._near(np.stack([b.corners() for b in predictions]), ro)
-        # One library call for all hulls: its per-call cost dominates at this size.
-        n_obj = len(predictions[0])
-        flat = self.hulls(UncertainBoxes.concatenate(
-            [predictions[0], predictions[-1]] + [b[near] for b in predictions[1:-1]]))
-        ends = [flat[:n_obj], flat[n_obj:2 * n_obj]]
-        m = len(near)
-        mid = [flat[2 * n_obj + j * m: 2 * n_obj + (j + 1) * m] for j in range(self.J - 1)]
+        ends, mid = self.step_hulls(predictions, near)
         obstacles = self.object_swept([ends[0][near]] + mid + [ends[1][near]])
-        conflicts = self.conflicts(ego_polys, obstacles)
-        blocked = conflicts.any(axis=1)
+        mask = None
+        if self.cfg.ignore_unavoidable_beside:
+            raw, per = self.conflict_hits(ego_polys, obstacles)
+            mask = self.unavoidable_beside(per, predictions, near, ego, ego_width)
+            conflicts = (per & ~mask[None]).any(axis=2) if per.shape[2] else raw
+        else:
+            conflicts = self.conflicts(ego_polys, obstacles)
+        blocked = conflicts[:, :self.n_hard].any(axis=1)
         blocked_true = None
         if true_corners is not None:
             blocked_true = blocked.copy()  # only hull-blocked candidates can differ
@@ -240,7 +318,8 @@ class Planner:
                 tnear = self._near(true_corners, ro)
                 truth = self.truth_swept(true_corners[:, tnear])
                 sub = np.flatnonzero(blocked)
-                blocked_true[sub] = self.blocked([ego_polys[i] for i in sub], truth)
+                blocked_true[sub] = self.conflicts([ego_polys[i] for i in sub],
+                                                   truth)[:, :self.n_hard].any(axis=1)
         hulls_now, hulls_end = ends[0], ends[1]
         cur = int(np.argmin(np.abs(lanes_y - ego[1])))
         safe = np.flatnonzero(~blocked)
@@ -257,7 +336,8 @@ class Planner:
                                 blocked, blocked_true, hulls_now, hulls_end, ro.states)
             return replace(brake, conflicts=conflicts)
         progress = ro.states[safe, -1, 0] - ego[0]
-        score = progress - LANE_CHANGE_COST * (lane_idx[safe] != cur)
+        score = progress - LANE_CHANGE_COST * (lane_idx[safe] != cur) \
+            - self.cfg.far_conflict_cost * conflicts[safe, self.n_hard:].sum(axis=1)
         risk = np.full(ro.states.shape[0], np.nan)
         if self.cfg.risk_top_k > 0 and near:
             # The best few safe candidates are also scored by the union bound on their
@@ -272,12 +352,25 @@ class Planner:
         best = int(safe[np.argmax(score)])
         kind, chosen = "candidate", ro
         pick = best
-        gaps = self._gaps(ro.states[best], ego_length, ego_width, obstacles, ego[0])
+        leads = None
+        if self.cfg.ignore_unavoidable_beside and near:
+            # only vehicles whose mean box is in the ego's band are leads for the QP (a
+            # neighbour's wide hull is the collision check's to judge, not a gap)
+            y = np.stack([b.mean[near, 1] for b in predictions])  # (J + 1, M)
+            w = predictions[0].width[near]
+            leads = (y, w)
+        gaps = self._gaps(ro.states[best], ego_length, ego_width, obstacles, ego[0], leads)
         v_s = self.qp.solve(ego[3], v_ref[best], gaps)
         if v_s is not None:
             ro_s = rollout(ego, y_ref[best:best + 1], v_s[None, :], self.dt,
                            self.env.substeps, length=ego_length)
-            if not self.blocked(self.ego_swept(ro_s, ego_length, ego_width), obstacles)[0]:
+            polys = self.ego_swept(ro_s, ego_length, ego_width)
+            if mask is None:
+                c_s = self.conflicts(polys, obstacles)
+            else:
+                raw_s, per_s = self.conflict_hits(polys, obstacles)
+                c_s = (per_s & ~mask[None]).any(axis=2) if per_s.shape[2] else raw_s
+            if not c_s[0, :self.n_hard].any():
                 kind, chosen, pick = "smoothed", ro_s, 0
         return Plan(chosen.controls[pick], chosen.states[pick], int(lane_idx[best]), kind,
                     blocked, blocked_true, hulls_now, hulls_end, float(risk[best]), ro.states,
@@ -289,7 +382,9 @@ class Planner:
         (for calibrated hulls, under the calibrator's scaled covariances)."""
         s = states[:: self.check_every]
         ego = box_corners(s[:, 0], s[:, 1], s[:, 2], length, width)
-        if self.calibrator is not None and self.cfg.hull == "calibrated":
+        if self.cfg.hull == "calibrated" and hasattr(self.calibrator, "at"):
+            predictions = [self.calibrator.at(j).apply(b) for j, b in enumerate(predictions)]
+        elif self.calibrator is not None and self.cfg.hull == "calibrated":
             predictions = [self.calibrator.apply(b) for b in predictions]
         return float(risk_bound(ego, predictions, swept=True))
 
@@ -318,11 +413,16 @@ class Planner:
         return np.flatnonzero(keep & ~behind).tolist()
 
     def _gaps(self, states: np.ndarray, length: float, width: float,
-              obstacles: list[Hulls], x0: float) -> np.ndarray:
-        """Furthest admissible travel (K,) behind the hulls in the ego's lateral band [m]."""
+              obstacles: list[Hulls], x0: float, leads=None) -> np.ndarray:
+        """Furthest admissible travel (K,) behind the hulls in the ego's lateral band [m].
+
+        ``leads``: optional (y (J + 1, M), widths (M,)) of the obstacles' mean boxes;
+        then only obstacles whose mean box overlaps the ego's band at either end of
+        the interval (0.3 m margin) bound the travel.
+        """
         s_max = np.full(self.K, NO_GAP)
         bounds = [o.bounds for o in obstacles]
-        for k in range(self.K):
+        for k in range(min(self.K, self.n_hard * self.check_every)):
             j = min(k // self.check_every, self.J - 1)
             lo, hi = bounds[j]
             if not len(lo):
@@ -331,6 +431,10 @@ class Planner:
             # in the ego's lateral band, and ahead of the ego (else not a gap)
             ok = ~((hi[:, 1] < y - width / 2 - 0.3) | (lo[:, 1] > y + width / 2 + 0.3)) \
                 & (lo[:, 0] > x0 + length / 2)
+            if leads is not None:
+                ym, wm = leads
+                band = 0.5 * (width + wm) + 0.3
+                ok &= (np.abs(ym[j] - y) < band) | (np.abs(ym[j + 1] - y) < band)
             if ok.any():
                 s_max[k] = min(s_max[k],
                                float((lo[ok, 0] - x0 - length / 2 - self.cfg.gap_margin).min()))

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim_harness.conflict_metrics import wilson_interval
+from sim_harness.conflict_metrics import fisher_greater, wilson_interval
 from sim_harness.episode import KEY_COLUMNS, STAGES
 from uncertain_objects.stats import clopper_pearson
 
@@ -228,6 +228,95 @@ def conflict_markdown(summary: dict) -> list[str]:
     return lines + [""]
 
 
+#: Within this much of the oracle's missed-conflict rate a method counts as missing as
+#: few conflicts as the oracle (one percentage point).
+NEAR_ORACLE = 0.01
+
+
+def _group(s: dict) -> tuple:
+    """What makes settings comparable: scenario, perception, miscalibration, latency
+    (the setting's name without its hull and level)."""
+    parts = s["setting"].split("/")
+    scenario = s.get("scenario", "cruise")
+    rest = [x for x in parts if x.startswith("m=") or x.startswith("L=")]
+    return (scenario, s["perception"], *rest)
+
+
+def comparisons(summary: dict) -> list[dict]:
+    """Per group of comparable settings (:func:`_group`): each method's event
+    collisions against median boxes' (one-sided Fisher exact p that median boxes
+    collide more often) and its progress, and the method with the lowest false-alarm
+    rate among those whose missed-conflict rate is within :data:`NEAR_ORACLE` of the
+    oracle peer's of the same scenario."""
+    rows = summary["settings"]
+    oracle = {s.get("scenario", "cruise"): s for s in rows if s["hull"] == "oracle"}
+    groups: dict[tuple, list[dict]] = {}
+    for s in rows:
+        if s["hull"] not in PEERS:
+            groups.setdefault(_group(s), []).append(s)
+    out = []
+    for key, ss in groups.items():
+        med = next((s for s in ss if s["hull"] == "median"), None)
+        tests = []
+        for s in ss:
+            if med is None or s is med or not (s.get("events") and med.get("events")):
+                continue
+            tests.append({"setting": s["setting"], "median_hits": med["event_collisions"],
+                          "median_events": med["events"], "hits": s["event_collisions"],
+                          "events": s["events"],
+                          "p_median_more": fisher_greater(med["event_collisions"],
+                                                          med["events"],
+                                                          s["event_collisions"], s["events"]),
+                          "progress_vs_oracle": s["progress_vs_oracle"]})
+        orc = oracle.get(key[0])
+        best = None
+        if orc is not None and orc.get("missed_conflict_rate") is not None:
+            near = [s for s in ss if s.get("missed_conflict_rate") is not None
+                    and s.get("false_alarm_rate") is not None
+                    and abs(s["missed_conflict_rate"] - orc["missed_conflict_rate"])
+                    <= NEAR_ORACLE]
+            if near:
+                b = min(near, key=lambda s: s["false_alarm_rate"])
+                best = {"setting": b["setting"], "false_alarm_rate": b["false_alarm_rate"],
+                        "missed_conflict_rate": b["missed_conflict_rate"],
+                        "oracle_missed_conflict_rate": orc["missed_conflict_rate"],
+                        "candidates": [s["setting"] for s in near]}
+        out.append({"group": "/".join(key), "tests": tests, "lowest_false_alarm": best})
+    return out
+
+
+def comparison_markdown(summary: dict) -> list[str]:
+    """The comparisons of :func:`comparisons` as markdown lines."""
+    comps = [c for c in comparisons(summary) if c["tests"] or c["lowest_false_alarm"]]
+    if not comps:
+        return []
+    lines = ["## Comparisons", "",
+             "Event collisions against median boxes' (one-sided Fisher exact test that "
+             "median boxes collide more often), and, per group, the method with the lowest "
+             "false-alarm rate among those whose missed-conflict rate is within "
+             f"{NEAR_ORACLE * 100:g} point of the oracle's.", "",
+             "| setting | event collisions | median boxes' | Fisher p (median more) "
+             "| progress vs oracle |", "|---" * 5 + "|"]
+    for c in comps:
+        for t in c["tests"]:
+            lines.append(f"| {t['setting']} | {t['hits']} / {t['events']} "
+                         f"| {t['median_hits']} / {t['median_events']} "
+                         f"| {t['p_median_more']:.3g} | {_f(t['progress_vs_oracle'])} |")
+    lines.append("")
+    for c in comps:
+        b = c["lowest_false_alarm"]
+        if b is None:
+            lines.append(f"- {c['group']}: no method within {NEAR_ORACLE * 100:g} point of "
+                         "the oracle's missed-conflict rate (or no oracle peer).")
+        else:
+            lines.append(f"- {c['group']}: lowest false-alarm rate near the oracle's "
+                         f"missed-conflict rate ({b['oracle_missed_conflict_rate']:.4f}): "
+                         f"{b['setting']} ({b['false_alarm_rate']:.4f}, missed "
+                         f"{b['missed_conflict_rate']:.4f}; of "
+                         f"{', '.join(b['candidates'])}).")
+    return lines + [""]
+
+
 def conflict_plot(summary: dict, path: Path) -> bool:
     """Missed-conflict rate against false-alarm rate per method, one panel per scenario,
     with Wilson 95% intervals; False (nothing written) when no pairs were scored."""
@@ -341,6 +430,7 @@ def markdown(summary: dict, timings: Sequence[dict] = ()) -> str:
         lines += ["", "No Pareto plot: it plots collision rate against progress relative to "
                   "the oracle, which needs the oracle peer (run without --no-peers).", ""]
     lines += conflict_markdown(summary)
+    lines += comparison_markdown(summary)
     return "\n".join(lines)
 
 

@@ -139,3 +139,32 @@ def uniform_equivalent_budget(p: float, n_steps: int) -> float:
     if n_steps < 1:
         raise ValueError(f"n_steps must be >= 1, got {n_steps!r}")
     return float(n_steps * (1.0 - p))
+
+
+def horizon_levels(p: float, check_dt: float, n_checks: int, kind: str = "uniform"
+                   ) -> np.ndarray:
+    """The planner's hull level at each check time ``0, dt, ..., J dt`` (J + 1,).
+
+    The budget is what a single level ``p`` at the J check steps spends,
+    ``J (1 - p)`` (:func:`uniform_equivalent_budget`), spread over the steps by ``kind``
+    (``uniform``: every step at p, the planner without allocation; ``linear``: far
+    steps take more). The hull now (time 0) only opens the first check interval, swept
+    with step 1's hull, so it takes step 1's level.
+
+    Examples
+    --------
+    >>> horizon_levels(0.95, 0.4, 4, "linear").round(3).tolist()
+    [0.98, 0.98, 0.96, 0.94, 0.92]
+    """
+    if n_checks < 1:
+        raise ValueError(f"n_checks must be >= 1, got {n_checks!r}")
+    times = check_dt * np.arange(1, n_checks + 1)
+    if kind == "uniform":
+        return np.full(n_checks + 1, float(p))
+    # J (1 - p) may pass 1 (the union bound is then vacuous, the levels still defined)
+    w = step_weights(times, kind)
+    levels = 1.0 - uniform_equivalent_budget(p, n_checks) * w / w.sum()
+    if np.any(levels <= 0.0):
+        raise ValueError(f"risk allocation {kind!r} at p={p} over {n_checks} steps gives a "
+                         f"step a miss probability >= 1; use a higher p or uniform")
+    return np.concatenate([levels[:1], levels])

@@ -24,8 +24,9 @@ H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]])
 
 
 def kf_predict(x: np.ndarray, P: np.ndarray, dt: float,
-               process_noise: float) -> tuple[np.ndarray, np.ndarray]:
-    """Predict states (N, 4) and covariances (N, 4, 4) ``dt`` seconds ahead."""
+               process_noise) -> tuple[np.ndarray, np.ndarray]:
+    """Predict states (N, 4) and covariances (N, 4, 4) ``dt`` seconds ahead
+    (``process_noise``: one spectral density, or (along, across) the road)."""
     F, Q = transition(dt, process_noise)
     return x @ F.T, F @ P @ F.T + Q
 
@@ -185,7 +186,7 @@ def tracker_step(tracks: Tracks, dets: UncertainBoxes, dt: float, cfg: TrackerCo
     det_mean, det_cov = dets.mean, dets.cov
     det_truth = (dets.ids if dets.ids is not None
                  else np.full(len(dets), -1, dtype=np.int64))
-    x, P = kf_predict(tracks.x, tracks.P, dt, cfg.process_noise)
+    x, P = kf_predict(tracks.x, tracks.P, dt, cfg.noise)
     tr = Tracks(tracks.ids.copy(), x, P, tracks.shape_mean.copy(), tracks.shape_cov.copy(),
                 tracks.misses + 1, tracks.hits.copy(), tracks.truth.copy())
     z, R = det_mean[:, :2], measurement_floor(det_cov[:, :2, :2], cfg.min_measurement_std)

@@ -461,3 +461,18 @@ def test_atomic_outputs_get_the_usual_file_mode(tmp_path):
         assert path.stat().st_mode & 0o777 == plain.stat().st_mode & 0o777 == 0o644
     finally:
         os.umask(old)
+
+
+@pytest.mark.parametrize("argv, needles", [
+    (["sim", "--forecast", "no/such/fit.json"], ["--forecast", "no file 'no/such/fit.json'"]),
+    (["sim", "--hard-horizon", "0"], ["--hard-horizon", "must lie in (0, 60], got 0"]),
+    (["sim", "--risk-allocation", "quadratic"], ["--risk-allocation", "invalid choice"]),
+    (["sim", "horizon", "--perception", "oracle"], ["sim horizon needs uncertain perception"]),
+    (["sim", "horizon", "--p", "0.9,0.95"], ["sim horizon scores one setting"]),
+    (["sim", "horizon", "--hull", "median,jiont"], ["--hull must name", "jiont"]),
+])
+def test_sim_forecast_and_horizon_refusals_are_one_line(argv, needles, tmp_path, capsys):
+    out = tmp_path / "o"
+    assert cli.main(argv + ["--out", str(out)]) == 2
+    _one_line_error(capsys, *needles)
+    assert not (out / "horizon.json").exists()

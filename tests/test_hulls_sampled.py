@@ -136,19 +136,68 @@ def test_sampled_family_has_no_jump():
 
 
 def test_sampled_batch_equals_single():
-    """Each object draws from its own stream: alone or in a batch, the same hull."""
+    """Each object draws from its own stream and its level is decided on its own
+    footprints: alone or in a batch (objects whose searches end at very different grid
+    levels among them, in blocks of a few objects), bit for bit the same hull."""
     from uncertain_objects.hull import confidence_hulls
 
-    boxes = [CATALOGUE[n] for n in ("from_pose_car", "correlated_xy", "singular_heading")]
+    boxes = [CATALOGUE[n] for n in ("from_pose_car", "correlated_xy", "singular_heading",
+                                    "zero_variance")]
+    boxes += [DEGENERATE[n] for n in ("extent_near_float_range", "sampled_jump",
+                                      "heading_mean_1e-9_tangential_rank1")]
     batch = confidence_hulls(boxes, 0.9, method="sampled", rng=4)
     for i, box in enumerate(boxes):
         alone = confidence_hull(box, 0.9, method="sampled", rng=4)
-        np.testing.assert_allclose(batch[i].vertices, alone.vertices, rtol=0, atol=1e-9)
-        assert batch[i].level == pytest.approx(alone.level, rel=1e-12)
+        np.testing.assert_array_equal(batch[i].vertices, alone.vertices)
+        assert batch[i].level == alone.level
     swapped = confidence_hulls(boxes[::-1], 0.9, method="sampled", rng=4)
-    np.testing.assert_allclose(swapped[2].vertices, batch[0].vertices, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(swapped[len(boxes) - 1].vertices, batch[0].vertices)
     other = confidence_hull(boxes[0], 0.9, method="sampled", rng=5)
     assert other.level != batch[0].level  # the seed matters
+
+
+@pytest.mark.parametrize("name", ["from_pose_car", "huge_variance", "heading_holds_origin",
+                                  "full_cov_cross_group", "tiny_extent"])
+def test_sampled_hull_holds_exactly_k_of_its_own_footprints(name):
+    """The drawn polygon is the member the count chose, no larger: of the object's own
+    n footprints (its stream rebuilt here, corners by the library's sampler), exactly
+    k_min lie inside it by ``Hull.contains``, and shrunk about its centre by 1e-6 it
+    holds fewer (the k-th footprint touches it)."""
+    from uncertain_objects.hull_sampled import _base_entropy, _object_stream
+    from uncertain_objects.sampling import parameters_to_corners, psd_factor
+    from uncertain_objects.support import points_in_convex
+
+    box = CATALOGUE[name]
+    for p, n, seed in ((0.5, 400, 2), (0.95, 600, 9)):
+        hull = confidence_hull(box, p, method="sampled", rng=seed, n_samples=n)
+        z = _object_stream(_base_entropy(seed), box.mean, box.cov).standard_normal((n, 6))
+        corners = parameters_to_corners(box.mean + z @ psd_factor(box.cov).T)
+        k = required_count(n, p, DELTA)
+        assert int(hull.contains(corners).sum()) == k, (name, p)
+        centre = box.mean[:2]
+        shrunk = centre + (1 - 1e-6) * (hull.vertices - centre)
+        assert int(points_in_convex(shrunk, corners).all(axis=-1).sum()) < k, (name, p)
+
+
+def test_half_angle_against_arctan2():
+    """The footprint heading's cosine and sine without trigonometric functions agree with
+    ``atan2(s, c) / 2`` to a few ulps at every angle and magnitude (zeros, signed zeros,
+    subnormals, 1e300)."""
+    from uncertain_objects.hull_sampled import half_angle
+
+    rng = np.random.default_rng(12)
+    mag = np.exp(rng.uniform(-700, 690, (2, 20_000)))
+    c, s = rng.standard_normal((2, 20_000)) * mag
+    c = np.concatenate([c, [1.0, -1.0, 0.0, 5e-324, -5e-324, 1.0, -1.0, -1.0, 1e300]])
+    s = np.concatenate([s, [0.0, 0.0, 1.0, 0.0, 0.0, -0.0, 1e-300, -1e-300, -1e300]])
+    cos_h, sin_h = half_angle(c, s)
+    t = 0.5 * np.arctan2(s, c)
+    assert np.abs(cos_h - np.cos(t)).max() <= 4e-16
+    assert np.abs(sin_h - np.sin(t)).max() <= 4e-16
+    assert np.all(np.signbit(sin_h) == np.signbit(t))
+    # (0, 0): heading 0, as atan2(0, 0)
+    cos0, sin0 = half_angle(np.zeros(1), np.zeros(1))
+    assert cos0[0] == 1.0 and sin0[0] == 0.0
 
 
 @pytest.mark.parametrize("name", DEGENERATE_NAMES)

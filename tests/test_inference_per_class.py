@@ -111,3 +111,58 @@ def test_cross_class_iou_lets_the_stronger_class_suppress_the_other():
     for det in (_postprocess_passes(passes, st), _postprocess_passes(passes, st,
                                                                     _shared_overlap(p, st))):
         assert det.labels.tolist() == [2]  # the same box: the cyclist (0.5) wins
+
+
+def _det(boxes, labels, scores):
+    from detector.inference import Detections
+
+    b = np.asarray(boxes, float)
+    mean = np.c_[b[:, :2], np.log(b[:, 2]), np.log(b[:, 3]), np.sin(2 * b[:, 4]),
+                 np.cos(2 * b[:, 4])]
+    n = len(b)
+    z = np.zeros((n, 6, 6))
+    return Detections(mean, z, z, np.asarray(scores, float), np.asarray(labels),
+                      np.full((n, 4), 0.25))
+
+
+def test_riders_inside_a_stronger_cyclist_are_dropped():
+    from detector.inference import drop_riders
+
+    cyc = [5.0, 0.0, 1.76, 0.6, 0.0]
+    det = _det([cyc, [5.3, 0.0, 0.8, 0.6, 0.0],    # rider, wholly inside: dropped
+                [5.0, 0.0, 0.8, 0.6, np.pi / 2],    # across: 0.36 of its 0.48 m2 inside
+                [5.0, 0.9, 0.8, 0.6, 0.0],          # beside, 0.3 m off the cyclist's side
+                [20.0, 0.0, 0.8, 0.6, 0.0]],        # elsewhere
+               [2, 1, 1, 1, 1], [0.9, 0.8, 0.8, 0.8, 0.95])
+    assert drop_riders(det, None) is det
+    assert drop_riders(det, 0.5).scores.tolist() == [0.9, 0.8, 0.95]
+    assert drop_riders(det, 0.5).labels.tolist() == [2, 1, 1]
+    # 0.75 inside: kept at 0.8, dropped at 0.75 (touching the threshold counts)
+    assert len(drop_riders(det, 0.8)) == 4 and len(drop_riders(det, 0.75)) == 3
+    # a pedestrian scoring above the cyclist stays, at equal scores the cyclist wins
+    stronger = _det([cyc, [5.3, 0.0, 0.8, 0.6, 0.0]], [2, 1], [0.7, 0.71])
+    assert len(drop_riders(stronger, 0.5)) == 2
+    assert len(drop_riders(_det([cyc, [5.3, 0.0, 0.8, 0.6, 0.0]], [2, 1], [0.7, 0.7]),
+                           0.5)) == 1
+    # only pedestrians go, never a car or a cyclist inside another box
+    inside_car = _det([[5.0, 0.0, 4.0, 1.8, 0.0], [5.0, 0.0, 1.76, 0.6, 0.0]], [0, 2],
+                      [0.9, 0.5])
+    assert len(drop_riders(inside_car, 0.5)) == 2
+    with pytest.raises(ValueError, match="rider_ioa"):
+        InferenceSettings(rider_ioa=0.0)
+
+
+def test_rider_ioa_acts_in_run_inference():
+    torch.manual_seed(1)
+    m = TwoStageDetector("baseline", 5, width=16, num_rois=30, fine=12,
+                         per_class_reg=True).eval()
+    grid = torch.rand(1, 5, 64, 64, generator=torch.Generator().manual_seed(2))
+    st = InferenceSettings(score_threshold=0.0, min_points=0)
+    from detector.inference import drop_riders
+
+    plain = run_inference(m, grid, GEO, 1, "deterministic", st)
+    st.rider_ioa = 0.5
+    dropped = run_inference(m, grid, GEO, 1, "deterministic", st)
+    expect = drop_riders(plain, 0.5)
+    assert len(expect) < len(plain)  # the untrained net's candidates overlap
+    np.testing.assert_array_equal(dropped.mean, expect.mean)

@@ -149,3 +149,57 @@ def test_recipes_by_name():
         get_recipe("nope")
     with pytest.raises(ValueError, match="recipe"):
         TrainSettings(data="d", out="o", recipe="nope")
+
+
+CYC = torch.tensor([[5.0, 0.0, 1.76, 0.6, 0.0]])
+
+
+def test_nested_share_by_hand():
+    from detector.model.targets import nested_share
+
+    rois = torch.tensor([[5.3, 0.0, 0.8, 0.6, 0.0],        # wholly inside
+                         [5.0, 0.0, 0.8, 0.6, math.pi / 2],  # across: 0.6 x 0.6 of 0.48
+                         [5.88, 0.0, 0.8, 0.6, 0.0],       # half out along the length
+                         [5.0, 0.6, 0.8, 0.6, 0.0]])       # touching the side
+    share = nested_share(rois, CYC.expand(4, 5))
+    torch.testing.assert_close(share, torch.tensor([1.0, 0.75, 0.5, 0.0]), atol=1e-5,
+                               rtol=0)
+    assert nested_share(rois[:0], CYC[:0]).shape == (0,)
+
+
+def test_nested_rois_take_their_objects_class_only_with_the_nested_rule():
+    nested = TargetRule(nested_ioa=0.8)
+    # pedestrian-sized RoIs on a cyclist: IoU 0.45, ignored by the default rule
+    rois = torch.tensor([[5.3, 0.0, 0.8, 0.6, 0.0], [5.0, 0.0, 0.8, 0.6, math.pi / 2],
+                         [8.0, 0.0, 0.8, 0.6, 0.0]])
+    cls, _ = assign_rois(rois, CYC, torch.tensor([2]))
+    assert cls.tolist() == [-1, -1, 3]
+    cls, reg = assign_rois(rois, CYC, torch.tensor([2]), nested)
+    assert cls.tolist() == [2, -1, 3]  # across (0.75 < 0.8) stays ignored
+    from detector.model.box_coding import encode
+
+    torch.testing.assert_close(reg[0], encode(CYC, rois[:1])[0])
+    # and a cyclist-sized RoI around a pedestrian becomes a pedestrian
+    cls, _ = assign_rois(torch.tensor([[5.2, 0.0, 1.76, 0.6, 0.0]]), PED, torch.tensor([1]),
+                         nested)
+    assert cls.tolist() == [1]
+    # a RoI below roi_bg_iou stays background however nested (a pole in a car's shadow)
+    tiny = torch.tensor([[5.0, 0.0, 0.3, 0.3, 0.0]])
+    assert assign_rois(tiny, CYC, torch.tensor([2]), nested)[0].tolist() == [3]
+    with pytest.raises(ValueError, match="nested_ioa"):
+        TargetRule(nested_ioa=1.5)
+
+
+def test_the_nested_recipe_differs_from_the_default_only_in_its_additions():
+    from dataclasses import asdict
+
+    from detector.recipe import Recipe, get_recipe
+
+    small, nested = get_recipe("small_objects"), get_recipe("small_objects_nested")
+    assert nested.model_kwargs() == small.model_kwargs()  # fine-tunes the shipped net
+    a, b = asdict(small), asdict(nested)
+    assert {k for k in a if a[k] != b[k]} == {"name", "rule", "clutter_crops"}
+    assert small.clutter_crops == 0 and small.rule.nested_ioa is None
+    assert 0 < nested.clutter_crops < 1 and nested.rule.nested_ioa == 0.8
+    with pytest.raises(ValueError, match="clutter_crops"):
+        Recipe("bad", clutter_crops=1.5)

@@ -42,6 +42,22 @@ def test_state_cov_matches_hand_expansion():
     np.testing.assert_allclose(got, got.T, atol=0)
 
 
+def test_per_axis_process_noise_by_hand():
+    """q = (2, 0.5) at dt = 0.5: the x rows as with q = 2, the y rows as with q = 0.5, and
+    a pair of equal values is the scalar bit for bit."""
+    got = predict_state_cov(P_TRACK, 0.5, (2.0, 0.5))
+    two, half = predict_state_cov(P_TRACK, 0.5, 2.0), predict_state_cov(P_TRACK, 0.5, 0.5)
+    ix, iy = [0, 2], [1, 3]
+    np.testing.assert_array_equal(got[np.ix_(ix, ix)], two[np.ix_(ix, ix)])
+    np.testing.assert_array_equal(got[np.ix_(iy, iy)], half[np.ix_(iy, iy)])
+    np.testing.assert_array_equal(got[np.ix_(ix, iy)], two[np.ix_(ix, iy)])  # no q across
+    # yy = 0.4 + 2 * 0.5 * 0.15 + 0.25 * 0.8 + 0.5 * 0.5^3 / 3
+    assert got[1, 1] == pytest.approx(0.75 + 0.5 / 24, abs=1e-12)
+    np.testing.assert_array_equal(predict_state_cov(P_TRACK, 0.5, (2.0, 2.0)), two)
+    F, Q = transition(0.5, (0.0, 0.0))
+    assert not Q.any()
+
+
 def test_predicted_box_mean_and_position_block():
     box = UncertainBox([3.0, -1.0, np.log(4.5), np.log(1.9), 0.2, 0.95],
                        var=[0.5, 0.4, 0.01, 0.01, 0.02, 0.02], label="Van", score=0.7)
@@ -164,6 +180,9 @@ def test_zero_variance_and_zero_time():
     (dict(dt=-1.0), "dt"),
     (dict(dt=np.inf), "dt"),
     (dict(process_noise=-0.1), "process_noise"),
+    (dict(process_noise=(0.1, -0.1)), r"process_noise\[1\]"),
+    (dict(process_noise=(0.1, 0.2, 0.3)), "pair"),
+    (dict(process_noise="q"), "process_noise"),
     (dict(velocity=[1.0, 2.0, 3.0]), "velocity"),
     (dict(velocity=[np.nan, 0.0]), "velocity"),
 ])

@@ -109,3 +109,36 @@ def test_kitti_vehicle_sizes_are_drawn_per_vehicle_and_seeded():
     assert abs(length.mean() - 3.88) < 4 * 0.43 / np.sqrt(length.size)
     assert len(np.unique(length)) == length.size
     np.testing.assert_array_equal(sizes(4)[0], length)
+
+
+def test_evidence_filter_acts_in_the_harness_path():
+    """The harness's detections are those of ``detect_grid`` on the same grid that hold
+    ``settings.min_points`` returns off the ground; a filter no detection can pass
+    leaves none (the harness once skipped it)."""
+    from detector.evidence import nonground_point_counts
+
+    cfg = SimConfig(perception="detector", detector=DetectorSettings(passes=1))
+    perception = make_perception(cfg)
+    det = perception.detector
+    sc = _scene(0.0)
+    kept = perception.detect(sc, np.random.default_rng(3))
+    assert len(kept) >= 3
+    # the same scan, grid and MC draw, unfiltered
+    import torch
+
+    perception._look_seed = None
+    rng = np.random.default_rng(3)
+    points, _ = perception.lidar.scan(perception._scene(sc, rng), rng)
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(int(rng.integers(2**62)))
+        raw = det.detect_grid(det.grid(points, perception.spec), 1, None, perception.spec)
+    raw = raw.select(np.flatnonzero(raw.scores >= cfg.detector.min_score))
+    counts = nonground_point_counts(points, raw.boxes, perception.spec)
+    assert det.settings.min_points > 0
+    assert len(kept) == int(np.sum(counts >= det.settings.min_points))
+    old = det.settings.min_points
+    try:
+        det.settings.min_points = 10**9
+        assert len(perception.detect(sc, np.random.default_rng(3))) == 0
+    finally:
+        det.settings.min_points = old

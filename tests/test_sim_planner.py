@@ -133,3 +133,46 @@ def test_planner_config_errors():
         PlannerConfig(hull="jiont")
     with pytest.raises(ValueError, match="check_dt"):
         Planner(PlannerConfig(check_dt=0.3), EnvConfig())
+
+
+def test_unavoidable_conflicts_beside_do_not_brake_but_cut_ins_do():
+    """A car beside the ego in the next lane, at its speed, so uncertain that its hull
+    reaches into the ego's lane: every candidate meets it (the stop too), braking cannot
+    help. With the rule the ego keeps going; a car whose mean box enters the ego's lane
+    band still blocks."""
+    env = EnvConfig()
+    ego = np.array([0.0, -4.0, 0.0, 25.0])
+    plain = Planner(PlannerConfig(hull="joint", p=0.95), env)
+    rule = Planner(PlannerConfig(hull="joint", p=0.95, ignore_unavoidable_beside=True), env)
+    beside = _predictions(plain, np.array([[0.0, 0.0]]), np.array([[25.0, 0.0]]), std=0.8)
+    p0 = plain.plan(ego, 5.0, 2.0, LANES, beside)
+    assert p0.blocked.all() and p0.kind == "emergency"
+    p1 = rule.plan(ego, 5.0, 2.0, LANES, beside)
+    assert p1.kind in ("candidate", "smoothed") and not p1.blocked.all()
+    assert p1.controls[0, 0] > -1.0  # no braking for the car beside
+    assert p1.lane != 0  # and no lane change into it
+    # the same car 1.5 m into the ego's lane (mean box inside the band): it blocks
+    cut = _predictions(plain, np.array([[0.0, -2.5]]), np.array([[25.0, 0.0]]), std=0.8)
+    p2 = rule.plan(ego, 5.0, 2.0, LANES, cut)
+    stay = np.flatnonzero(np.abs(p2.candidates[:, -1, 1] + 4.0) < 1.0)  # lane-keeping ones
+    assert p2.blocked[stay].all()
+
+
+def test_hard_horizon_blocks_only_early_conflicts():
+    """A stopped car 95 m ahead: at 25 m/s the keep-speed candidate meets it after about
+    3 s, beyond a 1.6 s hard horizon, so it is not blocked there, only charged; with the
+    whole horizon hard it is blocked."""
+    env = EnvConfig()
+    ego = np.array([0.0, -4.0, 0.0, 25.0])
+    full = Planner(PlannerConfig(hull="joint", p=0.95, speed_deltas=(0.0,)), env)
+    hard = Planner(PlannerConfig(hull="joint", p=0.95, speed_deltas=(0.0,),
+                                 hard_horizon_s=1.6), env)
+    assert hard.n_hard == 4 and full.n_hard == full.J
+    preds = _predictions(full, np.array([[95.0, -4.0]]), np.zeros((1, 2)), std=0.2)
+    pf = full.plan(ego, 5.0, 2.0, LANES, preds)
+    ph = hard.plan(ego, 5.0, 2.0, LANES, preds)
+    keep = 0  # the first candidate: the current lane at the current speed
+    assert pf.conflicts[keep, hard.n_hard:].any() and not pf.conflicts[keep, :4].any()
+    assert pf.blocked[keep] and not ph.blocked[keep]
+    with pytest.raises(ValueError, match="hard_horizon_s"):
+        PlannerConfig(hard_horizon_s=0.0)

@@ -265,3 +265,34 @@ def test_delay_line_returns_the_scene_latency_ago():
         DelayLine(1.0)
     with pytest.raises(ValueError, match="latency_s"):
         SimConfig(latency_s=-0.1)
+
+
+def test_comparisons_test_median_boxes_and_pick_the_quiet_method_near_the_oracle():
+    """Fisher p by hand (scipy's hypergeometric tail), and the lowest false-alarm rate
+    among methods within one point of the oracle's missed-conflict rate."""
+    from scipy.stats import hypergeom
+
+    from sim_harness.report import comparison_markdown, comparisons
+
+    rows = [_row("braking_lead", "median", 0, 100.0, 100, 5, 10, events=20, hits=6,
+                 collided=1),
+            _row("braking_lead", "joint", 0, 60.0, 100, 3, 40, events=20, hits=0),
+            _row("braking_lead", "calibrated", 0, 80.0, 100, 2, 30, events=20, hits=1),
+            _row("braking_lead", "oracle", 0, 100.0, 100, 3, 20)]
+    for r in rows[1:3]:
+        r["p"] = 0.95
+    (c,) = comparisons(summarize(rows))
+    by = {t["setting"].split("/")[2]: t for t in c["tests"]}
+    assert set(by) == {"joint", "calibrated"}
+    # one-sided: P(X >= 6) for X the median arm's hits among 6 + 1 with 20 of 40 events
+    want = hypergeom.sf(5, 40, 7, 20)
+    assert by["calibrated"]["p_median_more"] == pytest.approx(want, rel=1e-9)
+    assert by["joint"]["p_median_more"] < by["calibrated"]["p_median_more"]
+    assert by["calibrated"]["progress_vs_oracle"] == pytest.approx(0.8)
+    # missed rates 0.05, 0.03, 0.02 against the oracle's 0.03: joint and calibrated are
+    # within one point, calibrated has the fewer false alarms
+    best = c["lowest_false_alarm"]
+    assert best["setting"].split("/")[2] == "calibrated"
+    assert sorted(x.split("/")[2] for x in best["candidates"]) == ["calibrated", "joint"]
+    text = "\n".join(comparison_markdown(summarize(rows)))
+    assert "## Comparisons" in text and f"{want:.3g}" in text

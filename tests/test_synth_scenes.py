@@ -170,3 +170,50 @@ def test_object_primitives_stay_inside_their_label_box():
             assert np.all(p.geom[:, 2] - p.geom[:, 5] >= box[2] - box[5] / 2 - tol), cls
             assert np.all(p.geom[:, 2] + p.geom[:, 5] <= box[2] + box[5] / 2 + tol), cls
             assert np.any(p.kind == BOX) or cls == "Pedestrian"
+
+
+@pytest.mark.parametrize("profile", ["urban", "highway"])
+def test_dense_clutter_adds_brighter_background_and_leaves_the_objects(profile):
+    from detector.synth import shapes
+    from detector.synth.scenes import CLUTTER_STYLES
+
+    gain = CLUTTER_STYLES["dense"].reflectance_gain
+    bikes = 0
+    for i in range(6):
+        first = random_scene(np.random.default_rng([5, i]), profile)
+        assert first.clutter.geom.tobytes() == random_scene(
+            np.random.default_rng([5, i]), profile, "first").clutter.geom.tobytes()
+        dense = random_scene(np.random.default_rng([5, i]), profile, "dense")
+        # the same objects where they were, the first style's clutter first (heights
+        # differ: the ground is drawn after the extra clutter)
+        flat = [0, 1, 3, 4, 5, 6]
+        np.testing.assert_array_equal(dense.boxes[:, flat], first.boxes[:, flat])
+        n = len(first.clutter.kind)
+        assert len(dense.clutter.kind) > n
+        np.testing.assert_array_equal(dense.clutter.geom[:n, flat], first.clutter.geom[:, flat])
+        retro = np.isin(first.clutter.material, shapes.RETROREFLECTIVE)
+        np.testing.assert_allclose(dense.clutter.reflectance[:n],
+                                   np.where(retro, first.clutter.reflectance,
+                                            np.minimum(first.clutter.reflectance * gain, 1)))
+        # the extra clutter's footprints stay clear of every labelled object
+        g = dense.clutter.geom[n:]
+        extra = np.c_[g[:, :3], 2 * g[:, 3:6], g[:, 6]]
+        low = g[:, 2] - g[:, 5] < dense.boxes[:, 2].max(initial=0) + 1.0  # crowns excepted
+        for b in extra[low]:
+            assert not footprints_overlap(b, dense.boxes).any()
+        bikes += int(np.sum((dense.clutter.material[n:] == shapes.TIRE)
+                            & (dense.clutter.kind[n:] == shapes.ELLIPSOID))) // 2
+    if profile == "urban":
+        assert bikes >= 1  # parked bicycles among the pavement clutter
+
+
+def test_clutter_styles_by_name():
+    from detector.synth.scenes import ClutterStyle, get_clutter_style
+
+    assert get_clutter_style("first") == ClutterStyle()
+    with pytest.raises(ValueError, match="clutter must be one of first, dense"):
+        random_scene(np.random.default_rng(0), "urban", "sparse")
+    with pytest.raises(ValueError, match="bicycles"):
+        ClutterStyle("x", bicycles=2.0)
+    with pytest.raises(ValueError, match="pavement_spacing"):
+        ClutterStyle("x", pavement_spacing=(3.0, 1.0))

@@ -3,6 +3,8 @@ points, occlusion and truncation, disjoint splits, determinism per seed, the com
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -143,12 +145,17 @@ def test_command_line(tmp_path, capsys):
     assert len(read_imageset(tmp_path / "cli", "train")) + len(
         read_imageset(tmp_path / "cli", "test")) + len(read_imageset(tmp_path / "cli", "val")) == 2
     assert main(["synth", "--out", str(tmp_path / "bad"), "--frames", "0"]) == 2
+    assert main(["synth", "--out", str(tmp_path / "dense"), "--frames", "1", "--fast",
+                 "--clutter", "dense", "--no-progress"]) == 0
+    meta = json.loads((tmp_path / "dense" / "synth.json").read_text())
+    assert meta["clutter"] == "dense"
+    assert json.loads((tmp_path / "cli" / "synth.json").read_text())["clutter"] == "first"
 
 
 @pytest.mark.parametrize("kwargs, field", [
     ({"frames": 0}, "frames"), ({"profile": "rural"}, "profile"),
     ({"split_fractions": (0.5, 0.2, 0.2)}, "split_fractions"), ({"seed": -1}, "seed"),
-    ({"workers": 0}, "workers"),
+    ({"workers": 0}, "workers"), ({"clutter": "sparse"}, "clutter"),
 ])
 def test_bad_arguments_are_refused(tmp_path, kwargs, field):
     args = {"out": tmp_path / "x", "frames": 1, "seed": 0, "fast": True, "progress": False,

@@ -118,3 +118,41 @@ def test_the_first_recipe_still_trains_its_network(tiny_data, tmp_path):
     ck = read_checkpoint(out / "last.pt")
     assert ck["hparams"]["fine"] == 0 and not ck["hparams"]["per_class_reg"]
     assert ck["gridspec"]["ground"] == "flat"
+
+
+def test_the_nested_recipe_trains_from_a_default_checkpoint(tiny_data, tmp_path, monkeypatch):
+    """``small_objects_nested``: the default network (so it fine-tunes the shipped
+    baseline, every tensor loaded), crops centred on clutter, nested RoIs labelled."""
+    import detector.hard_negatives as hn
+    import detector.model.objective as objective
+    from detector.checkpoint import read_checkpoint
+
+    base = tmp_path / "base"
+    train(_settings(tiny_data, base, val_every=100, epochs=1))
+    calls = {"clutter": 0, "rule": []}
+    find = hn.compact_obstacles
+
+    def counted(*a, **k):
+        calls["clutter"] += 1
+        return find(*a, **k)
+
+    assign = objective.assign_rois
+
+    def recorded(rois, boxes, labels, rule=None, ignored=None):
+        calls["rule"].append(rule)
+        return assign(rois, boxes, labels, rule, ignored)
+
+    monkeypatch.setattr(hn, "compact_obstacles", counted)
+    monkeypatch.setattr(objective, "assign_rois", recorded)
+    out = tmp_path / "nested"
+    train(_settings(tiny_data, out, recipe="small_objects_nested", val_every=100, epochs=2,
+                    init=str(base / "last.pt"), log_every=1))
+    log = json.loads((out / "log.json").read_text())
+    init = [r for r in log["log"] if r["kind"] == "init"]
+    assert init and init[0]["not_loaded"] == []  # the same network as the default's
+    assert calls["clutter"] >= 1  # a share of the crops looked for clutter
+    assert calls["rule"] and all(r.nested_ioa == 0.8 for r in calls["rule"])
+    ck = read_checkpoint(out / "last.pt")
+    assert ck["hparams"]["fine"] > 0 and ck["gridspec"]["ground"] == "plane"
+    losses = [r["loss"] for r in log["log"] if r["kind"] == "train"]
+    assert len(losses) >= 2 and np.isfinite(losses).all()

@@ -12,10 +12,14 @@ rotation). The grid does not depend on p, so one family serves every level.
 The level. A footprint lies in the member at s exactly when, in each of the K/2
 direction pairs, ``|n . (c - mu)| + l/2 |cos(psi - phi)| + w/2 |sin(psi - phi)|``
 (its extent about the object's mean position, closed form) is at most the member's
-support. The count of footprints inside is found on the grid by a binary search per
-object over the precomputed supports, and within the grid cell that reaches the count
-each remaining footprint's smallest containing s is the largest over directions of a
-linear interpolation: closed form, no hull is built per trial level.
+support. The count of footprints inside is found on the grid by a binary search over
+the precomputed supports (the objects of a block in step, each on its own footprints),
+and within the grid cell that reaches the count each remaining footprint's smallest
+containing s is the largest over directions of a linear interpolation: closed form, no
+hull is built per trial level. The drawn polygon is that member itself (the half-planes
+of its support values, with a relative slack of ``CONTAINS_RTOL``), so it holds exactly
+the ``k_min`` footprints counted, and its mean coverage over seeds is the order
+statistic's ``k_min / (n + 1)`` (measured in ``docs/design.md``).
 
 The guarantee. With ``k`` of ``n`` independent footprints inside a member chosen by a
 rule fixed in advance (the smallest member holding ``k_min``), the one-sided
@@ -41,12 +45,16 @@ from uncertain_objects.sampling import psd_factor
 from uncertain_objects.support import grid_polygon_xy, grid_tables
 
 # The joint family is interpolated between levels uniform in s = log(-log(1 - q)) over
-# q in [1e-6, 1 - 1e-12], with q = 1e-12 below them (zero-variance objects).
+# q in [1e-6, 1 - 1e-12], with q = 1e-12 below them (zero-variance objects). 17 levels:
+# on the 16-object catalogue the hull areas at p = 0.5, 0.95 and 0.99 (10 seeds, the
+# same draws) are those of a 49-level grid to within 0.6 % per object (median 0.01 %),
+# with a third of the (object, level) pairs to compute (docs/design.md).
 S_LO = float(np.log(-np.log1p(-1e-12)))
 S_HI = float(np.log(-np.log(1e-12)))
-LEVEL_GRID = np.concatenate([[S_LO], np.linspace(np.log(-np.log1p(-1e-6)), S_HI, 48)])
+LEVEL_GRID = np.concatenate([[S_LO], np.linspace(np.log(-np.log1p(-1e-6)), S_HI, 16)])
 BISECTION_STEPS = 36  # coverage_level's bisection over s
 CONTAINS_RTOL = 1e-12  # slack of a footprint's extent against the support, relative
+_BLOCK_PAIRS = 1 << 17  # footprint-direction pairs per block of objects
 
 
 def level_from_s(s: np.ndarray) -> np.ndarray:
@@ -121,48 +129,86 @@ def _base_entropy(rng) -> int:
     return int(rng)
 
 
-@lru_cache(maxsize=32)
-def _half_tables(k: int):
-    """The grid's cosines and sines on its first half."""
-    return tuple(t[: k // 2] for t in grid_tables(k))
+def half_angle(c: np.ndarray, s: np.ndarray):
+    """Cosine and sine of ``atan2(s, c) / 2`` (in (-pi/2, pi/2], a footprint's heading
+    from its ``(cos 2phi, sin 2phi)`` pair), without trigonometric functions: the pair
+    scaled to the unit circle, the larger of the two halves from ``sqrt((1 + |cos|) /
+    2)`` and the smaller from ``|sin| / (2 larger)`` (no cancellation at any angle), the
+    sine's sign that of s. The pair (0, 0) has heading 0, as ``atan2(0, 0)``."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        m = np.maximum(np.abs(c), np.abs(s))
+        cn, sn = c / m, s / m
+        r = np.sqrt(cn * cn + sn * sn)
+        cn /= r
+        sn /= r
+        big = np.sqrt(0.5 + 0.5 * np.abs(cn))
+        small = 0.5 * np.abs(sn) / big
+    east = cn >= 0
+    cos_h = np.where(east, big, small)
+    sin_h = np.copysign(np.where(east, small, big), sn)
+    zero = m == 0
+    if zero.any():
+        cos_h[zero], sin_h[zero] = 1.0, 0.0
+    return cos_h, sin_h
 
 
-def footprint_rows(mean: np.ndarray, y: np.ndarray, phi0: float) -> np.ndarray:
-    """The six coordinates (6, n) of one object's footprints y (n, 6) whose products
-    with the direction grid give their extents (:func:`footprint_extents`): the centre
-    about mu (6,) in the frame turned by phi0, and the half-extents times the cosine
-    and sine of the heading relative to phi0."""
+def footprint_rows(mean: np.ndarray, y: np.ndarray, phi0) -> np.ndarray:
+    """The six coordinates (6, ..., n) of footprints y (..., n, 6) whose products with
+    the direction grid give their extents (:func:`footprint_extents`): the centre about
+    the object's mean position (mean (..., 6)) in the frame turned by phi0 (...), and
+    the half-extents times the cosine and sine of the heading relative to phi0."""
+    phi0 = np.asarray(phi0, dtype=np.float64)[..., None]
     c0, s0 = np.cos(phi0), np.sin(phi0)
-    dx, dy = y[:, 0] - mean[0], y[:, 1] - mean[1]
-    ang = 0.5 * np.arctan2(y[:, 4], y[:, 5]) - phi0
-    ca, sa = np.cos(ang), np.sin(ang)
+    out = np.empty((6,) + y.shape[:-1])
+    dx, dy = y[..., 0] - mean[..., 0, None], y[..., 1] - mean[..., 1, None]
+    np.add(c0 * dx, s0 * dy, out=out[0])
+    np.subtract(c0 * dy, s0 * dx, out=out[1])
+    cos_h, sin_h = half_angle(y[..., 5], y[..., 4])
+    ca = cos_h * c0 + sin_h * s0  # cos and sin of the heading minus phi0
+    sa = sin_h * c0 - cos_h * s0
     with np.errstate(over="ignore", invalid="ignore"):
-        a, b = 0.5 * np.exp(y[:, 2]), 0.5 * np.exp(y[:, 3])
-        return np.stack([c0 * dx + s0 * dy, c0 * dy - s0 * dx, a * ca, a * sa, -b * sa,
-                         b * ca])
+        a, b = 0.5 * np.exp(y[..., 2]), 0.5 * np.exp(y[..., 3])
+        np.multiply(a, ca, out=out[2])
+        np.multiply(a, sa, out=out[3])
+        np.multiply(b, sa, out=out[4])
+        np.negative(out[4], out=out[4])
+        np.multiply(b, ca, out=out[5])
+    return out
 
 
-def footprint_extents(rows: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """``|n . (c - mu)| + l/2 |cos(psi - phi)| + w/2 |sin(psi - phi)|`` (J, n) of the
-    footprints given by :func:`footprint_rows` (6, n), for the directions with cosines
-    and sines c, s (J,) relative to phi0, in the rows' dtype: a footprint lies in a
-    centrally symmetric set about mu exactly when this is at most the set's support in
-    every direction pair. Direction-major, so that tests over directions reduce along
-    the first axis."""
+@lru_cache(maxsize=32)
+def _quarter_tables(k: int, dtype: str):
+    """The grid's cosines and sines (k/4 + 1,) on its first quarter, in dtype."""
+    c, s = grid_tables(k)
+    return c[: k // 4 + 1].astype(dtype), s[: k // 4 + 1].astype(dtype)
+
+
+def footprint_extents(rows: np.ndarray, n_directions: int) -> np.ndarray:
+    """``|n . (c - mu)| + l/2 |cos(psi - phi)| + w/2 |sin(psi - phi)|`` (K/2, ..., n) of
+    the footprints given by :func:`footprint_rows` (6, ..., n), on the first half of the
+    direction grid relative to phi0, in the rows' dtype: a footprint lies in a centrally
+    symmetric set about mu exactly when this is at most the set's support in every
+    direction pair. Direction-major, so that tests over directions reduce along the
+    first axis. The half grid's directions pair up as psi and pi - psi (the cosine
+    negated, the sine kept), so each term's products are formed on the first quarter
+    only (the pairs' own cosines differ from the negated ones by round-off, far inside
+    ``CONTAINS_RTOL``)."""
+    m, q = n_directions // 2, n_directions // 4
+    c, s = _quarter_tables(n_directions, rows.dtype.str)
+    out = np.empty((m,) + rows.shape[1:], dtype=rows.dtype)
+    tmp = np.empty_like(out)
     with np.errstate(over="ignore", invalid="ignore"):
-        u = np.multiply.outer(c, rows[0])
-        u += np.multiply.outer(s, rows[1])
-        np.abs(u, out=u)
-        v = np.multiply.outer(c, rows[2])
-        v += np.multiply.outer(s, rows[3])
-        np.abs(v, out=v)
-        u += v
-        np.multiply.outer(c, rows[4], out=v)
-        v += np.multiply.outer(s, rows[5])
-        np.abs(v, out=v)
-        u += v
-    u[np.isnan(u)] = np.inf
-    return u
+        for a in (0, 2, 4):
+            dst = out if a == 0 else tmp
+            cx = np.multiply.outer(c, rows[a])
+            sy = np.multiply.outer(s, rows[a + 1])
+            np.add(cx, sy, out=dst[: q + 1])
+            np.subtract(sy[1:q], cx[1:q], out=dst[m - 1:q:-1])
+            np.abs(dst, out=dst)
+            if a:
+                out += tmp
+    out[np.isnan(out)] = np.inf
+    return out
 
 
 def sampled_supports(mean: np.ndarray, cov: np.ndarray, p: float, n_samples: int | None = None,
@@ -188,11 +234,13 @@ def sampled_supports(mean: np.ndarray, cov: np.ndarray, p: float, n_samples: int
     base = _base_entropy(rng)
     s_out = np.empty(n_obj)
     h_out = np.empty((n_obj, half))
-    for i in range(n_obj):
-        z = _object_stream(base, mean[i], cov[i]).standard_normal((n, 6))
-        y = mean[i] + z @ L[i].T
-        rows = footprint_rows(mean[i], y, phi0[i])
-        s_out[i], h_out[i] = _smallest_member(rows, sup[i], k_min, n_directions)
+    block = max(1, _BLOCK_PAIRS // (half * n))
+    for i in range(0, n_obj, block):
+        b = slice(i, min(i + block, n_obj))
+        y = np.stack([mean[j] + _object_stream(base, mean[j], cov[j]).standard_normal((n, 6))
+                      @ L[j].T for j in range(b.start, b.stop)])
+        rows = footprint_rows(mean[b], y, phi0[b])
+        s_out[b], h_out[b] = _smallest_members(rows, sup[b], k_min, n_directions)
     return phi0, h_out, level_from_s(s_out)
 
 
@@ -205,88 +253,112 @@ def _object_stream(base: int, mean: np.ndarray, cov: np.ndarray) -> np.random.Ge
     return np.random.default_rng(np.random.SeedSequence([base, *words]))
 
 
-def _smallest_member(rows: np.ndarray, sup: np.ndarray, k_min: int, n_directions: int):
-    """The smallest family level s holding k_min of one object's footprints, given by
-    :func:`footprint_rows` (6, n), with sup (G, J) the support on ``LEVEL_GRID``:
-    returns s and the member's support (J,), ``sup[g - 1] + t (sup[g] - sup[g - 1])``
-    for s in the grid cell [g - 1, g] (each level with its containment slack).
+def _smallest_members(rows: np.ndarray, sup: np.ndarray, k_min: int, n_directions: int):
+    """The smallest family level s holding k_min footprints, for each of B objects:
+    rows (6, B, n) of :func:`footprint_rows`, sup (B, G, J) the supports on
+    ``LEVEL_GRID``. Returns s (B,) and each member's support (B, J), ``sup[g - 1] + t
+    (sup[g] - sup[g - 1])`` for s in the grid cell [g - 1, g] (each level with its
+    containment slack).
 
-    A binary search in float32 finds the first grid level g that holds k_min footprints
-    (the counts grow with g: the supports are nested). The decisions at g - 1 and g are
-    then made in float64: footprints whose float32 extents clear the support by more
-    than their round-off bound are decided as they are, the rest are recomputed (the
-    cell moves by one where the float64 counts say so). In the cell each footprint
-    inside at g but not at g - 1 has its smallest t in closed form, the largest over
-    directions of ``(u - sup[g - 1]) / (sup[g] - sup[g - 1])``; the (k_min -
-    inside)-th smallest of those is t.
+    A binary search in float32, all objects in step, finds each object's first grid
+    level g that holds k_min footprints (the counts grow with g: the supports are
+    nested). The decisions at g - 1 and g are then made in float64: footprints whose
+    float32 extents clear the support by more than their round-off bound are decided as
+    they are, the rest are recomputed (an object's cell moves by one where its float64
+    counts say so). In the cell each footprint inside at g but not at g - 1 has its
+    smallest t in closed form, the largest over directions of ``(u - sup[g - 1]) /
+    (sup[g] - sup[g - 1])``; the (k_min - inside)-th smallest of those is t. Every
+    decision is a footprint's own, so an object's result does not depend on the others.
     """
     grid = LEVEL_GRID
     n_grid = len(grid)
-    c, s = _half_tables(n_directions)
-    c32, s32 = c.astype(np.float32), s.astype(np.float32)
+    n_obj = rows.shape[1]
+    half = n_directions // 2
     # each level's slack, relative to its own size (levels span many orders of magnitude)
-    scale = np.maximum(1.0, np.abs(sup).max(axis=1))  # (G,)
-    sup_t = sup + CONTAINS_RTOL * scale[:, None]
+    scale = np.maximum(1.0, np.abs(sup).max(axis=2))  # (B, G)
+    sup_t = sup + CONTAINS_RTOL * scale[:, :, None]
     with np.errstate(over="ignore"):
         sup32 = sup_t.astype(np.float32)
         rows32 = rows.astype(np.float32)
-    u32 = footprint_extents(rows32, c32, s32)
+    u32 = footprint_extents(rows32, n_directions)  # (J, B, n)
     # |u32 - u| <= a few float32 ulps of the terms (per footprint), and the support's
     # rounding to float32 <= 1e-6 of the level's size (per level)
     with np.errstate(over="ignore", invalid="ignore"):
-        margin = 2e-6 * np.abs(rows32).sum(axis=0)
+        margin = 2e-6 * np.abs(rows32).sum(axis=0)  # (B, n)
         level_margin = (1e-6 * np.minimum(scale, 1e30)).astype(np.float32)
+    ok = np.isfinite(margin)
+    finite32 = np.isfinite(sup32).all(axis=2)  # (B, G)
+    obj = np.arange(n_obj)
 
-    # float32 search for the cell
-    lo, hi = -1, n_grid - 1
-    while hi - lo > 1:
+    # float32 search for the cell, every object in step
+    lo, hi = np.full(n_obj, -1), np.full(n_obj, n_grid - 1)
+    while (hi - lo > 1).any():
         mid = (lo + hi) // 2
-        if int((u32 <= sup32[mid][:, None]).all(axis=0).sum()) >= k_min:
-            hi = mid
-        else:
-            lo = mid
-    # float64 decisions at hi - 1 and hi where float32 is not sure (the cell moves by one
-    # where the float64 counts say so)
-    for _ in range(n_grid):
-        # float32 beyond its range (inf) is never sure
+        count = (u32 <= sup32[obj, mid].T[:, :, None]).all(axis=0).sum(axis=1)
+        open_ = hi - lo > 1
+        up = count >= k_min
+        hi, lo = np.where(open_ & up, mid, hi), np.where(open_ & ~up, mid, lo)
+    # float64 decisions at hi - 1 and hi where float32 is not sure; objects whose float64
+    # counts move the cell are decided again there
+    s_out, h_out = np.empty(n_obj), np.empty((n_obj, half))
+    todo = obj
+    for attempt in range(n_grid):
+        g = hi[todo]
+        below = np.maximum(g - 1, 0)
+        u32_t, margin_t = (u32, margin) if todo.size == n_obj else (u32[:, todo], margin[todo])
         with np.errstate(invalid="ignore", over="ignore"):
-            ok = np.isfinite(margin)
-            if hi > 0 and np.isfinite(sup32[hi - 1]).all():
-                sure_in = ok & (u32 + (margin + level_margin[hi - 1])
-                                <= sup32[hi - 1][:, None]).all(axis=0)
-            else:
-                sure_in = np.zeros(u32.shape[1], dtype=bool)
-            sure_out = ok & (u32 - (margin + level_margin[hi]) > sup32[hi][:, None]).any(
-                axis=0) & np.isfinite(sup32[hi]).all()
-        rest = np.flatnonzero(~sure_in & ~sure_out)
-        u = footprint_extents(rows[:, rest], c, s)
-        in_hi = (u <= sup_t[hi][:, None]).all(axis=0)
-        in_lo = (u <= sup_t[hi - 1][:, None]).all(axis=0) if hi > 0 else np.zeros(
-            rest.size, dtype=bool)
-        n_lo = int(sure_in.sum()) + int(in_lo.sum())
-        n_hi = int(sure_in.sum()) + int(in_hi.sum())
-        if n_hi < k_min and hi < n_grid - 1:
-            hi += 1
-        elif n_lo >= k_min and hi > 0:
-            hi -= 1
-        else:
+            lo_ok = (g > 0) & finite32[todo, below]
+            sure_in = ok[todo] & lo_ok[:, None] & (
+                u32_t + (margin_t + level_margin[todo, below][:, None])
+                <= sup32[todo, below].T[:, :, None]).all(axis=0)
+            sure_out = ok[todo] & finite32[todo, g][:, None] & (
+                u32_t - (margin_t + level_margin[todo, g][:, None])
+                > sup32[todo, g].T[:, :, None]).any(axis=0)
+        ob, col = np.nonzero(~sure_in & ~sure_out)  # (position in todo, footprint)
+        u = footprint_extents(rows[:, todo[ob], col], n_directions)  # (J, R)
+        at_hi = sup_t[todo[ob], g[ob]].T
+        at_lo = sup_t[todo[ob], below[ob]].T
+        in_hi = (u <= at_hi).all(axis=0)
+        in_lo = (u <= at_lo).all(axis=0) & (g[ob] > 0)
+        counted = sure_in.sum(axis=1)
+        n_lo = counted + np.bincount(ob, in_lo, minlength=todo.size).astype(int)
+        n_hi = counted + np.bincount(ob, in_hi, minlength=todo.size).astype(int)
+        movable = attempt < n_grid - 1  # (the counts grow with g: always)
+        up = (n_hi < k_min) & (g < n_grid - 1) & movable
+        down = (n_lo >= k_min) & (g > 0) & ~up & movable
+        stay = ~up & ~down
+        # not even the top level: its hull (joint, 1 - 1e-12) stands; the bottom level
+        # holding k_min: it stands
+        top = stay & (n_hi < k_min)
+        bottom = stay & ~top & (g == 0)
+        for sel, level in ((top, n_grid - 1), (bottom, 0)):
+            s_out[todo[sel]] = grid[level]
+            h_out[todo[sel]] = sup_t[todo[sel], level]
+        cell = stay & ~top & ~bottom
+        if cell.any():
+            pick = cell[ob] & in_hi & ~in_lo
+            oc = ob[pick]
+            base_c, top_c = at_lo[:, pick], at_hi[:, pick]
+            gap = top_c - base_c
+            with np.errstate(divide="ignore", invalid="ignore"):
+                lam = np.where(gap > 0, (u[:, pick] - base_c) / gap, 0.0)
+            lam = np.clip(lam, 0.0, 1.0).max(axis=0)
+            order = np.lexsort((lam, oc))
+            start = np.concatenate([[0], np.cumsum(np.bincount(oc, minlength=todo.size))])
+            need = k_min - n_lo
+            sel = np.flatnonzero(cell)
+            t = lam[order][start[sel] + need[sel] - 1]
+            i, gi = todo[sel], g[sel]
+            # the member with the slack the count allowed, so that every footprint
+            # counted lies inside it
+            h_out[i] = sup_t[i, gi - 1] + t[:, None] * (sup_t[i, gi] - sup_t[i, gi - 1])
+            s_out[i] = grid[gi - 1] + t * (grid[gi] - grid[gi - 1])
+        hi[todo[up]] += 1
+        hi[todo[down]] -= 1
+        todo = todo[up | down]
+        if not todo.size:
             break
-    if n_hi < k_min:  # not even the top level: its hull (joint, 1 - 1e-12) stands
-        return grid[-1], sup_t[-1]
-    if hi == 0:
-        return grid[0], sup_t[0]
-    cand = in_hi & ~in_lo
-    need = k_min - n_lo
-    below = sup_t[hi - 1][:, None]
-    gap = sup_t[hi][:, None] - below
-    with np.errstate(divide="ignore", invalid="ignore"):
-        lam = np.where(gap > 0, (u[:, cand] - below) / gap, 0.0)
-    lam = np.clip(lam, 0.0, 1.0).max(axis=0)
-    t = float(np.partition(lam, need - 1)[need - 1])
-    # the member with the slack the count allowed, so that every footprint counted lies
-    # inside it
-    member = sup_t[hi - 1] + t * (sup_t[hi] - sup_t[hi - 1])
-    return grid[hi - 1] + t * (grid[hi] - grid[hi - 1]), member
+    return s_out, h_out
 
 
 def sampled_rings(mean: np.ndarray, cov: np.ndarray, p: float, n_samples: int | None = None,

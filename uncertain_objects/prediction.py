@@ -51,15 +51,34 @@ def _check_scalar(name: str, value: object) -> float:
     return v
 
 
-def transition(dt: float, process_noise: float) -> tuple[np.ndarray, np.ndarray]:
+def _check_noise(process_noise: object) -> np.ndarray:
+    """q per axis (2,): one number for both axes, or a pair (q_x, q_y)."""
+    if np.ndim(process_noise) == 0:
+        q = _check_scalar("process_noise", process_noise)
+        return np.array([q, q])
+    try:
+        arr = np.asarray(process_noise, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"process_noise must be a number or a pair (q_x, q_y), got "
+                         f"{process_noise!r}") from None
+    if arr.shape != (2,):
+        raise ValueError(f"process_noise must be a number or a pair (q_x, q_y), got shape "
+                         f"{arr.shape}")
+    return np.array([_check_scalar("process_noise[0]", arr[0]),
+                     _check_scalar("process_noise[1]", arr[1])])
+
+
+def transition(dt: float, process_noise) -> tuple[np.ndarray, np.ndarray]:
     """Constant-velocity transition F and process noise Q for ``[x, y, vx, vy]``.
 
     Parameters
     ----------
     dt : float
         Prediction time [s], >= 0.
-    process_noise : float
-        Spectral density q of the white-noise acceleration per axis [m^2/s^3], >= 0.
+    process_noise : float or (2,)
+        Spectral density q of the white-noise acceleration [m^2/s^3], >= 0: one for
+        both axes, or ``(q_x, q_y)`` per axis of the frame (on a road frame: along and
+        across the road, whose traffic accelerates far more along than across).
 
     Returns
     -------
@@ -70,12 +89,15 @@ def transition(dt: float, process_noise: float) -> tuple[np.ndarray, np.ndarray]
     >>> F, Q = transition(2.0, 3.0)
     >>> [float(F[0, 2]), float(Q[0, 0]), float(Q[0, 2]), float(Q[2, 2])]
     [2.0, 8.0, 6.0, 6.0]
+    >>> _, Q = transition(2.0, (3.0, 0.75))
+    >>> [float(Q[0, 0]), float(Q[1, 1]), float(Q[1, 3]), float(Q[0, 1])]
+    [8.0, 2.0, 1.5, 0.0]
     """
     dt = _check_scalar("dt", dt)
-    q = _check_scalar("process_noise", process_noise)
+    q = np.diag(_check_noise(process_noise))
     eye = np.eye(2)
     F = np.block([[eye, dt * eye], [np.zeros((2, 2)), eye]])
-    Q = q * np.block([[dt**3 / 3 * eye, dt**2 / 2 * eye], [dt**2 / 2 * eye, dt * eye]])
+    Q = np.block([[dt**3 / 3 * q, dt**2 / 2 * q], [dt**2 / 2 * q, dt * q]])
     return F, Q
 
 
@@ -130,7 +152,7 @@ def predict_arrays(mean: np.ndarray, cov: np.ndarray, state_cov: np.ndarray,
         Tracker covariances of ``[x, y, vx, vy]`` (validated PSD).
     velocity : (N, 2)
         Mean velocities [m/s], sensor frame.
-    dt, process_noise : float
+    dt : float, process_noise : float or (2,)
         See :func:`transition`.
 
     Returns
@@ -159,7 +181,7 @@ def predict_arrays(mean: np.ndarray, cov: np.ndarray, state_cov: np.ndarray,
 
 
 def predict(box: UncertainBox | UncertainBoxes, state_cov: np.ndarray, dt: float,
-            process_noise: float = 0.0, *, velocity: np.ndarray | None = None
+            process_noise=0.0, *, velocity: np.ndarray | None = None
             ) -> UncertainBox | UncertainBoxes:
     """Predict an uncertain object forward under constant velocity.
 
@@ -172,8 +194,9 @@ def predict(box: UncertainBox | UncertainBoxes, state_cov: np.ndarray, dt: float
         included; a single (4, 4) matrix is shared by all boxes of a batch.
     dt : float
         Prediction time [s], >= 0.
-    process_noise : float
-        Spectral density of the white-noise acceleration per axis [m^2/s^3], >= 0.
+    process_noise : float or (2,)
+        Spectral density of the white-noise acceleration [m^2/s^3], >= 0, for both
+        axes or per axis (:func:`transition`).
     velocity : array_like, shape (2,), or (N, 2) for a batch, optional
         The tracker's mean velocity ``[vx, vy]`` [m/s] (keyword only); None: the
         boxes' own ``velocity``.

@@ -13,6 +13,15 @@ Two recipes (``docs/design.md``, detector training), chosen by :class:`TargetRul
   too few points are *ignored*: anchors and RoIs that overlap them are neither
   positive nor negative, so the network is not taught to fire on empty cells nor to
   call a real object background.
+- ``TargetRule(nested_ioa=0.8)`` (recipe ``small_objects_nested``) also labels *nested*
+  RoIs: a RoI in the ignore band whose footprint and its object's are nested (the
+  smaller lies inside the larger by ``nested_ioa`` of its area) is foreground of that
+  object, so a pedestrian-sized proposal on a cyclist is taught "cyclist" and a
+  cyclist-sized one on a pedestrian "pedestrian". Under the default rule those RoIs
+  (IoU about 0.45: 0.48 m2 inside 1.06 m2) are ignored, and the head's class there is
+  untrained: on the shipped baseline, pedestrian detections on cyclists and cyclist
+  detections on pedestrians were 133 of the 262 and 121 of the 169 confident false
+  positives of those classes on 300 test frames (``docs/design.md``, detector training).
 
 Anchor thresholds stay lower than SECOND's (0.6/0.45, 0.5/0.35) in both: anchors are
 0.64 m apart at the default cells, so a pedestrian between two anchor centres overlaps
@@ -26,11 +35,12 @@ from dataclasses import dataclass
 
 import torch
 
+from detector.bev_iou import bev_iou_paired
 from detector.model.anchors import aligned_iou, nearest_bev
 from detector.model.box_coding import encode
 
 __all__ = ["TargetRule", "assign_anchors", "assign_rois", "sample_rois", "jitter_boxes",
-           "ANCHOR_IOU"]
+           "nested_share", "ANCHOR_IOU"]
 
 # (positive, negative) IoU thresholds per class: car, pedestrian, cyclist.
 ANCHOR_IOU = ((0.5, 0.35), (0.3, 0.15), (0.35, 0.2))
@@ -47,12 +57,16 @@ class TargetRule:
     roi_bg_iou : IoU from which a non-foreground RoI is ignored rather than background.
     hard_bg : share of the background RoIs of a batch taken by highest objectness
         (the rest at random).
+    nested_ioa : None, or the share of the smaller footprint's area that must lie in
+        the larger for a RoI in the ignore band (IoU in [roi_bg_iou, roi_fg_iou)) to be
+        foreground of its best-overlapping object (nested RoIs, see the module notes).
     """
 
     roi_fg_iou: tuple[float, float, float] = (0.5, 0.5, 0.5)
     roi_fg_radius: tuple[float, float, float] | None = None
     roi_bg_iou: float = 0.25
     hard_bg: float = 0.5
+    nested_ioa: float | None = None
 
     def __post_init__(self):
         if len(self.roi_fg_iou) != 3 or not all(0 < t <= 1 for t in self.roi_fg_iou):
@@ -62,12 +76,27 @@ class TargetRule:
                              f"{self.roi_bg_iou}")
         if not 0 <= self.hard_bg <= 1:
             raise ValueError(f"hard_bg must be in [0, 1], got {self.hard_bg}")
+        if self.nested_ioa is not None and not 0 < self.nested_ioa <= 1:
+            raise ValueError(f"nested_ioa must be None or in (0, 1], got {self.nested_ioa}")
 
     @classmethod
     def legacy(cls) -> TargetRule:
         """The first recipe's rule (the weights bundled before the small-object recipe)."""
         return cls(roi_fg_iou=(0.5, 0.35, 0.4), roi_fg_radius=(0.6, 0.3, 0.4),
                    roi_bg_iou=0.2, hard_bg=0.0)
+
+
+def nested_share(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """(K,) share of the smaller footprint's area of each pair of boxes a (K, 5) and
+    b (K, 5) that lies in the larger one (rotated BEV intersection; 1 when one
+    contains the other)."""
+    if a.shape[0] == 0:
+        return a.new_zeros(0)
+    an, bn = a.detach().double().cpu().numpy(), b.detach().double().cpu().numpy()
+    iou = torch.as_tensor(bev_iou_paired(an, bn), dtype=a.dtype, device=a.device)
+    area_a, area_b = a[:, 2] * a[:, 3], b[:, 2] * b[:, 3]
+    inter = iou * (area_a + area_b) / (1 + iou)
+    return inter / torch.minimum(area_a, area_b).clamp(min=1e-9)
 
 
 def _ignored_overlap(boxes: torch.Tensor, ignored: torch.Tensor | None, iou_min: float
@@ -125,7 +154,8 @@ def assign_rois(rois: torch.Tensor, gt_boxes: torch.Tensor, gt_labels: torch.Ten
     ``rule.roi_fg_iou`` (or, with ``rule.roi_fg_radius``, its centre lies within that
     radius of the object's centre); it is ignored from ``rule.roi_bg_iou`` (or within
     twice the radius), and when it overlaps an ``ignored`` label (M, 5) by
-    ``rule.roi_bg_iou``; else background.
+    ``rule.roi_bg_iou``; else background. With ``rule.nested_ioa``, a RoI in the
+    ignore band whose footprint and its object's are nested is foreground too.
     """
     rule = rule or TargetRule()
     r = rois.shape[0]
@@ -150,6 +180,10 @@ def assign_rois(rois: torch.Tensor, gt_boxes: torch.Tensor, gt_labels: torch.Ten
         lab = gt_labels[idx]
         fg_t = torch.tensor(rule.roi_fg_iou, device=rois.device)[lab]
         fg = (best >= fg_t) | (near <= rad)
+        if rule.nested_ioa is not None:
+            band = ~fg & (best >= rule.roi_bg_iou)
+            if band.any():
+                fg[band] = nested_share(rois[band], gt_boxes[idx[band]]) >= rule.nested_ioa
         ignore = ~fg & ((best >= rule.roi_bg_iou) | (near <= 2 * rad))
         cls[ignore] = -1
         cls[fg] = lab[fg]

@@ -15,6 +15,9 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="base seed (frame i uses (seed, i))")
     p.add_argument("--profile", choices=("urban", "highway", "mixed"), default="urban",
                    help="scene profile; mixed draws 60%% urban, 40%% highway frames")
+    p.add_argument("--clutter", choices=("first", "dense"), default="first",
+                   help="clutter style: first (the bundled datasets') or dense (more and "
+                        "brighter background, nearer real scans)")
     p.add_argument("--fast", action="store_true",
                    help="coarser sensor (32 beams, 0.35 deg) instead of the HDL-64E default")
     p.add_argument("--workers", type=int_at_least(1), default=1, help="parallel processes")
@@ -31,7 +34,7 @@ def _run(args: argparse.Namespace) -> int:
                             profile=args.profile, fast=args.fast,
                             split_fractions=tuple(args.split),
                             progress=not args.no_progress, workers=args.workers,
-                            resume=args.resume)
+                            resume=args.resume, clutter=args.clutter)
     print(f"wrote {args.frames} frames to {root}")
     return 0
 
@@ -42,5 +45,7 @@ COMMAND = Command(name="synth", help="generate a synthetic KITTI-format lidar da
                             "--seed 1 --profile mixed",
                             "uncertain-objects synth --out data/synth_test --frames 300 "
                             "--seed 11 --profile mixed --split 0 0 1",
-                            "uncertain-objects synth --out data/tiny --frames 4 --fast"),
+                            "uncertain-objects synth --out data/tiny --frames 4 --fast",
+                            "uncertain-objects synth --out data/dense --frames 300 --seed 21 "
+                            "--profile mixed --clutter dense"),
                   on_interrupt="rerun with --resume to keep the frames already written")

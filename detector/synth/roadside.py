@@ -135,3 +135,101 @@ def termini(lay: Layout, y_lo: float, y_hi: float, p: float):
                     lay.add_clutter(shapes.tree(x + rng.normal(0, 3), y, -0.1,
                                                 rng.uniform(1, 3), rng.uniform(2, 4.5),
                                                 rng.uniform(4, 10)), block=False)
+
+
+class Checked:
+    """A layout that takes a clutter item only where it meets no object (or blocking
+    clutter) placed before: extra clutter added after the labelled objects."""
+
+    def __init__(self, lay: Layout, margin: float = 0.3):
+        self.lay, self.rng, self.margin = lay, lay.rng, margin
+
+    def add_clutter(self, prims: shapes.Primitives, block: bool = True) -> bool:
+        g = prims.geom
+        foot = np.c_[g[:, :3], 2 * g[:, 3:6], g[:, 6]]
+        if all(self.lay.fits(b, self.margin) for b in foot):
+            self.lay.add_clutter(prims, block)
+            return True
+        return False
+
+
+def pavement_clutter(lay: Layout, y_edge: float, side: float, width: float, spacing,
+                     bicycles: float, refl=(0.2, 0.6), gaps=()):
+    """Dense street clutter on a pavement from the kerb at ``y_edge`` to ``width`` [m]
+    beyond it (``side`` +1 left, -1 right), one item every ``spacing`` (lo, hi) [m]:
+    bins, bollards, cabinets, hydrants, planters, fence segments at the pavement's
+    back, hedges, trees and posts, and with probability ``bicycles`` per item a parked
+    bicycle.
+    Items go only where they meet nothing placed before (pedestrians included)."""
+    rng = lay.rng
+    chk = Checked(lay)
+    x = -SPAWN_RANGE + rng.uniform(0, spacing[1])
+    while x < SPAWN_RANGE:
+        y = y_edge + side * rng.uniform(0.3, max(width, 0.6))
+        r = rng.uniform(*refl)
+        if _free(gaps, x - 1.5, x + 1.5):
+            if rng.random() < bicycles:
+                yaw = rng.choice([0.0, np.pi]) + rng.normal(0, 0.3) + (
+                    np.pi / 2 if rng.random() < 0.4 else 0.0)
+                size = (rng.uniform(1.6, 1.85), 0.6, rng.uniform(0.95, 1.1))
+                chk.add_clutter(shapes.bicycle(np.array([x, y, size[2] / 2, *size, yaw]),
+                                               rng.random(2), r))
+            else:
+                k = rng.integers(0, 7)
+                if k == 0:    # bin
+                    rad, hgt = rng.uniform(0.2, 0.35), rng.uniform(0.8, 1.2)
+                    chk.add_clutter(shapes._clutter(shapes.CYLINDER,
+                                                    [x, y, hgt / 2, rad, rad, hgt / 2, 0],
+                                                    shapes.METAL, r))
+                elif k == 1:  # bollard or short post
+                    chk.add_clutter(shapes.pole(x, y, -0.1, rng.uniform(0.7, 1.3),
+                                                radius=rng.uniform(0.05, 0.12), refl=r))
+                elif k == 2:  # cabinet, parcel box
+                    hx, hy, hz = rng.uniform(0.2, 0.5), rng.uniform(0.15, 0.35), \
+                        rng.uniform(0.4, 0.8)
+                    chk.add_clutter(shapes._clutter(shapes.BOX, [x, y, hz, hx, hy, hz,
+                                                                 rng.normal(0, 0.1)],
+                                                    shapes.METAL, r))
+                elif k == 3:  # planter or bush
+                    chk.add_clutter(shapes.bush(x, y, -0.1, rng.uniform(0.3, 0.8),
+                                                rng.uniform(0.3, 0.8), rng.uniform(0.6, 1.5),
+                                                refl=r))
+                elif k == 4:  # fence segment or hedge at the pavement's back
+                    yb = y_edge + side * max(width, 0.6)
+                    length = rng.uniform(2.0, 6.0)
+                    if rng.random() < 0.5:
+                        chk.add_clutter(shapes.wall(x, yb, x + length, yb, -0.1,
+                                                    rng.uniform(0.8, 1.4), thickness=0.08,
+                                                    refl=r, material=shapes.METAL))
+                    else:
+                        chk.add_clutter(shapes.bush(x + length / 2, yb + side * 0.5, -0.2,
+                                                    length / 2, rng.uniform(0.4, 0.9),
+                                                    rng.uniform(0.8, 1.8), refl=r))
+                elif k == 5:  # a tree
+                    chk.add_clutter(shapes.tree(x, y, -0.1, rng.uniform(1.8, 3.5),
+                                                rng.uniform(1.0, 2.5), rng.uniform(1.5, 4.0),
+                                                trunk_radius=rng.uniform(0.1, 0.3),
+                                                refl_trunk=r, refl_crown=rng.uniform(0.1, 0.4)))
+                else:         # a post with a sign
+                    chk.add_clutter(shapes.pole(x, y, -0.1, rng.uniform(2.0, 4.0),
+                                                radius=rng.uniform(0.04, 0.1), refl=r))
+        x += rng.uniform(*spacing)
+
+
+def verge_clutter(lay: Layout, y_edge: float, side: float, spacing, refl=(0.2, 0.6)):
+    """Dense verge clutter beyond a highway's guard rail at ``y_edge``: posts, signs and
+    bushes 0.5-6 m out, one every ``spacing`` (lo, hi) [m], where they meet nothing."""
+    rng = lay.rng
+    chk = Checked(lay)
+    x = -SPAWN_RANGE + rng.uniform(0, spacing[1])
+    while x < SPAWN_RANGE:
+        y = y_edge + side * rng.uniform(0.5, 6.0)
+        r = rng.uniform(*refl)
+        if rng.random() < 0.5:
+            chk.add_clutter(shapes.pole(x, y, -0.1, rng.uniform(1.0, 3.0),
+                                        radius=rng.uniform(0.05, 0.12), refl=r))
+        else:
+            chk.add_clutter(shapes.bush(x, y, -0.2, rng.uniform(0.5, 2.0),
+                                        rng.uniform(0.5, 1.5), rng.uniform(0.8, 2.5),
+                                        refl=r), block=False)
+        x += rng.uniform(*spacing)

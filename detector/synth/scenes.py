@@ -24,6 +24,18 @@ hedges and buildings as background.
 The highway profile has 2-4 lanes of 4 m each way, a median barrier, guard rails and
 roadside vegetation, with cars (8 % vans, no trucks) at highway spacing (10-60 m gaps)
 all around the sensor, headings along the lanes.
+
+Clutter styles (:data:`CLUTTER_STYLES`, ``random_scene(..., clutter=...)``): ``first``
+(the default, the scenes every bundled dataset was made with) and ``dense``, which
+moves the background towards the real fixture scans': they hold more obstacles (a
+larger share of occupied cells more than 0.3 m above the ground) and brighter ones
+(``benchmarks/bench_synth.py`` measures both). ``dense`` adds, after the labelled
+objects and only where nothing stands, street clutter on the pavements (bins, posts,
+cabinets, planters, fences, trees, parked bicycles: ``roadside.pavement_clutter``),
+bushes and trees in front gardens between the pavements and the buildings, and
+posts and bushes on the highway verges (``roadside.verge_clutter``), and scales the
+reflectance of all clutter but number plates and lamps by ``reflectance_gain``. With
+``first`` no extra random number is drawn, so its scenes are unchanged.
 """
 
 from __future__ import annotations
@@ -41,11 +53,20 @@ from detector.synth.layout import (
     footprints_overlap,
     sample_sizes,
 )
-from detector.synth.roadside import furniture, roadside, termini, treeline
+from detector.synth.roadside import (
+    Checked,
+    furniture,
+    pavement_clutter,
+    roadside,
+    termini,
+    treeline,
+    verge_clutter,
+)
 from detector.synth.shapes import CLASSES, N_SHAPE_PARAMS, Primitives
 
 __all__ = ["Scene", "random_scene", "urban_scene", "highway_scene", "PROFILES",
-           "SPAWN_RANGE", "SIZE_STATS", "footprints_overlap", "sample_sizes", "finish"]
+           "SPAWN_RANGE", "SIZE_STATS", "footprints_overlap", "sample_sizes", "finish",
+           "ClutterStyle", "CLUTTER_STYLES", "get_clutter_style"]
 
 PROFILES = ("urban", "highway")
 PED_RATE = 7.0
@@ -54,6 +75,58 @@ CYCLIST_RATE = 3.0
 """Mean cyclists placed in an urban scene (Poisson)."""
 TRUCK_RATE = 0.6
 """Mean unlabelled lorries in an urban scene (Poisson): clutter, not a detection class."""
+
+
+@dataclass(frozen=True)
+class ClutterStyle:
+    """How much background clutter a scene holds, and how bright (module notes).
+
+    Parameters
+    ----------
+    name : the style's name.
+    pavement_spacing : (lo, hi) [m] between extra items on each urban pavement, or
+        None for none.
+    bicycles : probability that an extra pavement item is a parked bicycle.
+    verge_spacing : (lo, hi) [m] between extra items on each highway verge, or None.
+    reflectance_gain : factor on the clutter's reflectance (plates and lamps excepted),
+        clipped to 1.
+    """
+
+    name: str = "first"
+    pavement_spacing: tuple[float, float] | None = None
+    bicycles: float = 0.0
+    verge_spacing: tuple[float, float] | None = None
+    reflectance_gain: float = 1.0
+
+    def __post_init__(self):
+        for f in ("pavement_spacing", "verge_spacing"):
+            v = getattr(self, f)
+            if v is not None and not (len(v) == 2 and 0 < v[0] <= v[1]):
+                raise ValueError(f"ClutterStyle.{f} must be None or (lo, hi) with "
+                                 f"0 < lo <= hi, got {v!r}")
+        if not 0 <= self.bicycles <= 1:
+            raise ValueError(f"ClutterStyle.bicycles must be in [0, 1], got {self.bicycles!r}")
+        if not self.reflectance_gain > 0:
+            raise ValueError(f"ClutterStyle.reflectance_gain must be > 0, got "
+                             f"{self.reflectance_gain!r}")
+
+
+CLUTTER_STYLES = {c.name: c for c in (
+    ClutterStyle(),
+    ClutterStyle("dense", pavement_spacing=(0.8, 2.5), bicycles=0.15,
+                 verge_spacing=(1.0, 4.0), reflectance_gain=1.2),
+)}
+
+
+def get_clutter_style(style: str | ClutterStyle) -> ClutterStyle:
+    """A style by name (or as given); the error lists the names."""
+    if isinstance(style, ClutterStyle):
+        return style
+    try:
+        return CLUTTER_STYLES[style]
+    except (KeyError, TypeError):
+        raise ValueError(f"clutter must be one of {', '.join(CLUTTER_STYLES)}; got "
+                         f"{style!r}") from None
 
 
 @dataclass(frozen=True, eq=False)
@@ -153,9 +226,10 @@ def reflectance(rng: np.random.Generator, classes) -> np.ndarray:
     return _reflectance(rng, classes)
 
 
-def finish(lay: Layout, ground: Ground, profile: str) -> Scene:
+def finish(lay: Layout, ground: Ground, profile: str, reflectance_gain: float = 1.0) -> Scene:
     """The scene of a layout: its road frame turned by ``lay.yaw`` into the sensor frame,
-    everything raised onto the ground surface, shapes and paint drawn."""
+    everything raised onto the ground surface, shapes and paint drawn; the clutter's
+    reflectance (plates and lamps excepted) scaled by ``reflectance_gain``."""
     rng = lay.rng
     c, s = np.cos(lay.yaw), np.sin(lay.yaw)
     b = np.array(lay.boxes).reshape(-1, 7)
@@ -171,8 +245,12 @@ def finish(lay: Layout, ground: Ground, profile: str) -> Scene:
     g[:, 0], g[:, 1] = gx, gy
     g[:, 2] += ground.height(gx, gy)
     g[:, 6] += lay.yaw
-    clutter = Primitives(clutter.kind, g, clutter.owner, clutter.material,
-                         clutter.reflectance, clutter.transmit)
+    refl = clutter.reflectance
+    if reflectance_gain != 1.0:
+        retro = np.isin(clutter.material, shapes.RETROREFLECTIVE)
+        refl = np.where(retro, refl, np.clip(refl * reflectance_gain, 0.0, 1.0))
+    clutter = Primitives(clutter.kind, g, clutter.owner, clutter.material, refl,
+                         clutter.transmit)
     classes = np.array(lay.classes, dtype=object)
     return Scene(boxes=boxes, classes=classes,
                  shape_params=rng.random((len(b), N_SHAPE_PARAMS)),
@@ -209,8 +287,9 @@ def _row(lay: Layout, x0, x1, y, heading, gap, skip, lateral_std=0.15, p_van=0.1
         x += along / 2 + rng.uniform(*gap)
 
 
-def urban_scene(rng) -> Scene:
-    """A city street (see the module notes for the statistics)."""
+def urban_scene(rng, clutter: str | ClutterStyle = "first") -> Scene:
+    """A city street (see the module notes for the statistics and clutter styles)."""
+    style = get_clutter_style(clutter)
     lane_w = rng.uniform(3.0, 3.6)
     n_lanes = int(rng.choice([2, 2, 3, 4]))
     n_same = max(1, n_lanes // 2)
@@ -309,12 +388,19 @@ def urban_scene(rng) -> Scene:
         edge = y_hi if side > 0 else y_lo
         lay.try_add(_vehicle(rng), rng.uniform(-60, 60), edge + side * rng.uniform(3, 25),
                     rng.uniform(-np.pi, np.pi))
+    if style.pavement_spacing is not None:  # after the objects, where nothing stands
+        for side, edge, ww in ((-1.0, y_lo, walk_w[0]), (1.0, y_hi, walk_w[1])):
+            pavement_clutter(lay, edge, side, ww, style.pavement_spacing, style.bicycles,
+                             gaps=gaps)
+            # front gardens: bushes and trees between the pavement and the buildings
+            treeline(Checked(lay), edge + side * ww, side, -SPAWN_RANGE, SPAWN_RANGE,
+                     depth=(0.3, 3.0))
     markings = [(y, True) for y in (centres[:-1] + lane_w / 2) if abs(y - (
         centres[n_same - 1] + lane_w / 2)) > 0.1]
     if n_lanes > 1:
         markings.append((centres[n_same - 1] + lane_w / 2, False))
     ground = _ground(rng, (y_lo + y_hi) / 2, (y_hi - y_lo) / 2, lay.yaw, markings)
-    return finish(lay, ground, "urban")
+    return finish(lay, ground, "urban", style.reflectance_gain)
 
 
 def _ground(rng, offset, half_width, yaw, markings) -> Ground:
@@ -336,8 +422,9 @@ def _ground(rng, offset, half_width, yaw, markings) -> Ground:
                                    float(rng.uniform(0, 2 * np.pi))))
 
 
-def highway_scene(rng) -> Scene:
+def highway_scene(rng, clutter: str | ClutterStyle = "first") -> Scene:
     """A divided motorway with cars at highway spacing in every lane."""
+    style = get_clutter_style(clutter)
     lane_w = 4.0
     n = int(rng.choice([2, 3, 4]))
     ego_lane = int(rng.integers(0, n))
@@ -375,15 +462,20 @@ def highway_scene(rng) -> Scene:
         if rng.random() < 0.4:
             roadside(lay, y_edge + side * rng.uniform(8, 30), side, buildings=True)
     termini(lay, y_lo, y_hi, 0.3)
+    if style.verge_spacing is not None:
+        for y_edge, side in ((y_lo, -1.0), (y_hi, 1.0)):
+            verge_clutter(lay, y_edge, side, style.verge_spacing)
     markings = [(y, True) for y in np.r_[same[:-1], oppo[:-1]] + lane_w / 2]
     markings += [(same[0] - lane_w / 2, False), (same[-1] + lane_w / 2, False),
                  (oppo[0] - lane_w / 2, False), (oppo[-1] + lane_w / 2, False)]
     ground = _ground(rng, (y_lo + y_hi) / 2, (y_hi - y_lo) / 2, lay.yaw, markings)
-    return finish(lay, ground, "highway")
+    return finish(lay, ground, "highway", style.reflectance_gain)
 
 
-def random_scene(rng, profile: str = "urban") -> Scene:
-    """A random scene of the given profile ('urban' or 'highway').
+def random_scene(rng, profile: str = "urban", clutter: str | ClutterStyle = "first"
+                 ) -> Scene:
+    """A random scene of the given profile ('urban' or 'highway') and clutter style
+    (:data:`CLUTTER_STYLES`: 'first', the default, or 'dense').
 
     Examples
     --------
@@ -394,8 +486,9 @@ def random_scene(rng, profile: str = "urban") -> Scene:
     """
     if not isinstance(rng, np.random.Generator):
         raise ValueError(f"rng must be a numpy Generator, got {type(rng).__name__}")
+    style = get_clutter_style(clutter)
     if profile == "urban":
-        return urban_scene(rng)
+        return urban_scene(rng, style)
     if profile == "highway":
-        return highway_scene(rng)
+        return highway_scene(rng, style)
     raise ValueError(f"profile must be one of {PROFILES}, got {profile!r}")

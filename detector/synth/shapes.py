@@ -295,6 +295,32 @@ def truck(box, u, paint) -> Primitives:
     return b.build(np.asarray(box, dtype=np.float64))
 
 
+def bicycle(box, u, paint) -> Primitives:
+    """An unlabelled parked bicycle: the cyclist's two spoked wheels and frame without a
+    rider, plus handlebars and a saddle (clutter that teaches the detector that a
+    bicycle alone is not a cyclist).
+
+    Parameters
+    ----------
+    box : (7,) ``[x, y, z, l, w, h, yaw]``, z the vertical centre (h about 1.0 m).
+    u : (2,) shape parameters in [0, 1]; paint : frame reflectance.
+    """
+    b = _Builder()
+    l, h = box[3], box[5]
+    wheel_r = min(0.3 + 0.06 * u[0], l / 4)
+    for sx in (-1.0, 1.0):
+        b.add(ELLIPSOID, (sx * (l / 2 - wheel_r - 0.01), 0.0, wheel_r),
+              (wheel_r, 0.03, wheel_r), CLUTTER, TIRE, 0.12, 0.45)
+    b.add(BOX, (0.0, 0.0, wheel_r + 0.15), (l / 2 - wheel_r - 0.02, 0.03, 0.12), CLUTTER,
+          METAL, paint)
+    top = max(h - 0.03, wheel_r * 2 + 0.1)
+    b.add(BOX, (-0.15 - 0.1 * u[1], 0.0, top - 0.05), (0.12, 0.07, 0.03), CLUTTER, CLOTH,
+          0.1)
+    b.add(BOX, (l / 2 - wheel_r - 0.05, 0.0, top), (0.02, 0.27, 0.02), CLUTTER, METAL,
+          paint)
+    return b.build(np.asarray(box, dtype=np.float64))
+
+
 def _clutter(kind, geom, material, refl, transmit=0.0) -> Primitives:
     geom = np.atleast_2d(np.asarray(geom, dtype=np.float64))
     m = len(geom)

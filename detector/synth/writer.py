@@ -19,7 +19,7 @@ import numpy as np
 
 from detector.synth.labels import LABEL_RANGE, scene_labels
 from detector.synth.lidar import LidarConfig, LidarSimulator
-from detector.synth.scenes import random_scene
+from detector.synth.scenes import get_clutter_style, random_scene
 
 log = logging.getLogger(__name__)
 
@@ -51,26 +51,35 @@ def _check(frames, seed, profile, split_fractions):
     return f
 
 
-def simulate_frame(seed: int, i: int, profile: str = "urban", fast: bool = False):
-    """Scene, scan result, KITTI objects and labelled indices of frame ``i``."""
-    from detector.kitti import Calib
-
+def frame_scene(seed: int, i: int, profile: str = "urban", clutter: str = "first"):
+    """The scene of frame ``i`` (what it holds, clutter included, before the scan) and
+    the generator, positioned for the scan: the scene a dataset's frame was cast from."""
     rng = frame_rng(seed, i)
     if profile == "mixed":
         profile = "urban" if rng.random() < MIXED_URBAN_SHARE else "highway"
-    scene = random_scene(rng, profile)
+    return random_scene(rng, profile, clutter), rng
+
+
+def simulate_frame(seed: int, i: int, profile: str = "urban", fast: bool = False,
+                   clutter: str = "first"):
+    """Scene, scan result, KITTI objects and labelled indices of frame ``i``
+    (``clutter``: the scene's clutter style, :data:`detector.synth.scenes.CLUTTER_STYLES`)."""
+    from detector.kitti import Calib
+
+    scene, rng = frame_scene(seed, i, profile, clutter)
     sim = LidarSimulator(LidarConfig.fast() if fast else LidarConfig())
     result = sim.cast(scene, rng)
     objects, index = scene_labels(scene, result, Calib.kitti_default(), LABEL_RANGE)
     return scene, result, objects, index
 
 
-def write_frame(root, seed: int, i: int, profile: str = "urban", fast: bool = False) -> dict:
+def write_frame(root, seed: int, i: int, profile: str = "urban", fast: bool = False,
+                clutter: str = "first") -> dict:
     """Simulate frame ``i`` and write its velodyne, label_2 and calib files under
     ``root``; returns counts for the log."""
     from detector.kitti import Calib, frame_path, write_calib, write_labels, write_velodyne
 
-    scene, result, objects, _ = simulate_frame(seed, i, profile, fast)
+    scene, result, objects, _ = simulate_frame(seed, i, profile, fast, clutter)
     fid = frame_id(i)
     paths = {k: frame_path(root, k, fid) for k in ("velodyne", "label", "calib")}
     for p in paths.values():
@@ -89,8 +98,8 @@ def _frame_done(root, i) -> bool:
 
 
 def _work(args):
-    root, seed, chunk, profile, fast = args
-    return [write_frame(root, seed, i, profile, fast) for i in chunk]
+    root, seed, chunk, profile, fast, clutter = args
+    return [write_frame(root, seed, i, profile, fast, clutter) for i in chunk]
 
 
 def split_ids(frames: int, seed: int, split_fractions=(0.7, 0.15, 0.15)) -> dict:
@@ -107,7 +116,7 @@ def split_ids(frames: int, seed: int, split_fractions=(0.7, 0.15, 0.15)) -> dict
 
 def generate_dataset(out, frames: int, seed: int, profile: str = "urban", fast: bool = False,
                      split_fractions=(0.7, 0.15, 0.15), progress: bool = True,
-                     workers: int = 1, resume: bool = False) -> Path:
+                     workers: int = 1, resume: bool = False, clutter: str = "first") -> Path:
     """Generate ``frames`` synthetic scans with labels as a KITTI dataset under ``out``.
 
     Parameters
@@ -121,6 +130,9 @@ def generate_dataset(out, frames: int, seed: int, profile: str = "urban", fast: 
     progress : show a tqdm progress bar.
     workers : processes (1 = in this process).
     resume : skip frames whose three files exist already.
+    clutter : clutter style of the scenes, 'first' (default, as every bundled dataset)
+        or 'dense' (more and brighter background, nearer the real scans';
+        :data:`detector.synth.scenes.CLUTTER_STYLES`).
 
     Returns
     -------
@@ -139,6 +151,7 @@ def generate_dataset(out, frames: int, seed: int, profile: str = "urban", fast: 
     from detector.kitti import write_imageset
 
     _check(frames, seed, profile, split_fractions)
+    get_clutter_style(clutter)
     if not isinstance(workers, (int, np.integer)) or workers < 1:
         raise ValueError(f"workers must be a positive integer, got {workers!r}")
     root = Path(out)
@@ -149,7 +162,7 @@ def generate_dataset(out, frames: int, seed: int, profile: str = "urban", fast: 
               desc="synth", unit="frame") as bar:
         if workers == 1:
             for i in todo:
-                s = write_frame(root, seed, i, profile, fast)
+                s = write_frame(root, seed, i, profile, fast, clutter)
                 n_obj += s["objects"]
                 n_pts += s["points"]
                 bar.update(1)
@@ -157,7 +170,7 @@ def generate_dataset(out, frames: int, seed: int, profile: str = "urban", fast: 
             size = max(1, min(16, len(todo) // (4 * workers) or 1))
             chunks = [todo[k:k + size] for k in range(0, len(todo), size)]
             with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as ex:
-                for stats in ex.map(_work, [(str(root), seed, c, profile, fast)
+                for stats in ex.map(_work, [(str(root), seed, c, profile, fast, clutter)
                                             for c in chunks]):
                     for s in stats:
                         n_obj += s["objects"]
@@ -166,7 +179,8 @@ def generate_dataset(out, frames: int, seed: int, profile: str = "urban", fast: 
     for name, ids in split_ids(frames, seed, split_fractions).items():
         write_imageset(root, name, ids)
     meta = {"generator": "detector.synth", "frames": int(frames), "seed": int(seed),
-            "profile": profile, "fast": bool(fast), "split_fractions": list(split_fractions),
+            "profile": profile, "clutter": clutter, "fast": bool(fast),
+            "split_fractions": list(split_fractions),
             "label_range_m": LABEL_RANGE,
             "lidar": "LidarConfig.fast()" if fast else "LidarConfig()"}
     (root / "synth.json").write_text(json.dumps(meta, indent=2) + "\n")
