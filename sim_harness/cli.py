@@ -108,6 +108,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lateral-noise", type=float_in(0.0, 100.0, lo_open=True), default=None,
                    help="the tracker's process noise across the road [m^2/s^3] (default: "
                    "the same as along it, 0.5)")
+    p.add_argument("--braking-forecast", action="store_true",
+                   help="forecast a track braking harder than 2 m/s^2 at its estimated "
+                   "deceleration down to standstill, not at constant velocity")
     p.add_argument("--ignore-beside", action="store_true",
                    help="conflicts with a vehicle beside the ego that every candidate has "
                    "(braking cannot avoid them) do not block")
@@ -149,7 +152,8 @@ def _base_config(args: argparse.Namespace, scenario: str = "cruise"):
                       risk_allocation=args.risk_allocation, hard_horizon_s=args.hard_horizon,
                       ignore_unavoidable_beside=args.ignore_beside)
     tracker = replace(base.tracker, forecast=_forecast(args.forecast, scenario),
-                      lateral_noise=args.lateral_noise)
+                      lateral_noise=args.lateral_noise,
+                      braking_forecast=args.braking_forecast)
     return replace(base, env=env, faults=faults, perception=args.perception, planner=planner,
                    detector=detector, scenario=scenario, tracker=tracker)
 

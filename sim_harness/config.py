@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, replace
 
+import numpy as np
+
 from sim_harness.forecast_model import ForecastFit
 from uncertain_objects import HullMethod
 
@@ -166,6 +168,22 @@ class TrackerConfig:
         model at ``process_noise``; a :class:`~sim_harness.forecast_fit.ForecastFit`
         adds the fitted traffic's longitudinal and lateral (lane-change) forecast
         error to each track's estimation uncertainty instead.
+    maneuver_noise : spectral density along the road [m^2/s^3] of the association's
+        second pass (None: no second pass): a track that no detection fits within the
+        gate is predicted again from its previous state at this density along the road
+        (the filter's own across it) and offered the detections left over, and updated
+        from that prediction when one fits. Without it a lead braking at 6-8 m/s^2
+        leaves the constant-velocity gate within a second at every noise level, its
+        track dies after ``max_misses`` frames and the new one is not confirmed for
+        ``confirm_hits`` more: the planner loses the lead while it brakes. Its price:
+        under-reported noise (miscalibration 2) lets outliers that the gate would drop
+        pull the velocity (docs/design.md, "tracker").
+    braking_forecast : forecast a track that brakes harder than
+        :data:`sim_harness.forecast.BRAKING_THRESHOLD` (its smoothed acceleration
+        estimate, :func:`sim_harness.tracker.update_accel`) at that deceleration down
+        to standstill instead of at constant velocity (the mean only; the covariance is
+        the forecast's). A constant-velocity forecast of a lead braking at 7 m/s^2
+        tells the planner that comfortable braking leaves room when it does not.
     """
 
     process_noise: float = 0.5
@@ -177,11 +195,15 @@ class TrackerConfig:
     position_floor: bool = False
     forecast: ForecastFit | None = None
     lateral_noise: float | None = None
+    maneuver_noise: float | None = 50.0
+    braking_forecast: bool = False
 
     def __post_init__(self) -> None:
         _positive("process_noise", self.process_noise)
         if self.lateral_noise is not None:
             _positive("lateral_noise", self.lateral_noise)
+        if self.maneuver_noise is not None:
+            _positive("maneuver_noise", self.maneuver_noise)
         if self.forecast is not None and not isinstance(self.forecast, ForecastFit):
             raise ValueError(f"forecast must be a ForecastFit or None, got "
                              f"{type(self.forecast).__name__}")
@@ -193,6 +215,14 @@ class TrackerConfig:
         if self.max_misses < 0:
             raise ValueError(f"max_misses must be >= 0, got {self.max_misses!r}")
 
+
+    @property
+    def maneuver(self):
+        """The maneuver pass's density (along, across) the road: ``maneuver_noise``
+        along it, the filter's own across it (braking is along the road)."""
+        n = self.noise
+        across = n if np.isscalar(n) else n[1]
+        return (self.maneuver_noise, across)
 
     @property
     def noise(self):

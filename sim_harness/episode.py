@@ -185,7 +185,8 @@ def run_episode(cfg: SimConfig, seed: int, record: bool = False,
         elif replan:
             t = clock()
             preds = predict_tracks(tracks, times, cfg.tracker.noise,
-                                   origin=scene.ego[:2], forecast=cfg.tracker.forecast)
+                                   origin=scene.ego[:2], forecast=cfg.tracker.forecast,
+                                   braking=cfg.tracker.braking_forecast)
             timings["prediction"] += clock() - t
             t = clock()
             plan = planner.plan(scene.ego, scene.ego_length, scene.ego_width, scene.lanes_y,

@@ -23,11 +23,34 @@ import numpy as np
 from sim_harness.forecast_model import ForecastFit, predicted_covariance
 from sim_harness.tracker import Tracks
 from uncertain_objects import UncertainBoxes, predict
+from uncertain_objects.prediction import predict_arrays
+
+#: Deceleration beyond which a braking-aware forecast extrapolates it [m/s^2]: well
+#: above the acceleration estimate's noise on steady traffic, well below hard braking.
+BRAKING_THRESHOLD = 2.0
+
+
+def braking_displacement(v: np.ndarray, a: np.ndarray, t: float) -> np.ndarray:
+    """Along-road travel [m] in ``t`` [s] of vehicles at speed v [m/s]: at constant
+    deceleration a [m/s^2] down to standstill where ``a < -BRAKING_THRESHOLD`` and the
+    vehicle moves forward, at constant velocity elsewhere.
+
+    >>> braking_displacement(np.array([20.0, 20.0, 20.0]), np.array([-8.0, -1.0, -8.0]), 1.0)
+    array([16., 20., 16.])
+    >>> float(braking_displacement(np.array([10.0]), np.array([-5.0]), 4.0)[0])  # stops at 2 s
+    10.0
+    """
+    v = np.asarray(v, dtype=np.float64)
+    a = np.asarray(a, dtype=np.float64)
+    brake = (a < -BRAKING_THRESHOLD) & (v > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        te = np.where(brake, np.minimum(t, v / -a), t)
+    return np.where(brake, v * te + 0.5 * a * te * te, v * t)
 
 
 def predict_tracks(tracks: Tracks, times: np.ndarray, process_noise,
-                   origin=(0.0, 0.0), forecast: ForecastFit | None = None
-                   ) -> list[UncertainBoxes]:
+                   origin=(0.0, 0.0), forecast: ForecastFit | None = None,
+                   braking: bool = False) -> list[UncertainBoxes]:
     """Each track's box at ``times`` [s] from now: a list over the times of
     UncertainBoxes (road frame, ``ids`` the track ids, ``origin`` the sensor's position).
 
@@ -37,18 +60,37 @@ def predict_tracks(tracks: Tracks, times: np.ndarray, process_noise,
     process_noise : spectral density of the white-noise acceleration [m^2/s^3], one
         or (along, across) the road (not used with ``forecast``).
     forecast : a fitted forecast (None: the tracker's white-noise model).
+    braking : extrapolate the tracks' braking (``Tracks.accel``) in the mean along the
+        road (:func:`braking_displacement`); the covariance is unchanged.
     """
     boxes = tracks.boxes(origin=origin)
     times = np.asarray(times, dtype=np.float64)
     if len(boxes) == 0:
         return [boxes for _ in times]
     if forecast is None:
-        return [predict(boxes, tracks.P, float(t), process_noise) for t in times]
+        out = [predict(boxes, tracks.P, float(t), process_noise) for t in times]
+        return [_braking(b, tracks, float(t)) for b, t in zip(out, times)] if braking else out
     extra = predicted_covariance(forecast, times)  # (T, 2, 2), road frame
+    vel = np.asarray(tracks.x[:, 2:4], dtype=np.float64)
+    P = np.asarray(tracks.P, dtype=np.float64)
     out = []
     for t, add in zip(times, extra):
-        b = predict(boxes, tracks.P, float(t), 0.0)
-        cov = b.cov.copy()
+        # predict's arrays, the fit's covariance added, then one validated box batch
+        mean, cov, P_t = predict_arrays(boxes.mean, boxes.cov, P, vel, float(t), 0.0)
         cov[:, :2, :2] += add
-        out.append(b.replace_arrays(cov=cov))
+        if braking:
+            mean[:, 0] += braking_displacement(vel[:, 0], tracks.accel, float(t)) \
+                - vel[:, 0] * float(t)
+        out.append(boxes.replace_arrays(mean=mean, cov=cov, var_epistemic=None,
+                                        var_aleatoric=None, velocity=vel,
+                                        velocity_cov=P_t[:, 2:, 2:]))
     return out
+
+
+def _braking(b: UncertainBoxes, tracks: Tracks, t: float) -> UncertainBoxes:
+    """The box b predicted t [s] at constant velocity, its along-road mean moved to the
+    braking extrapolation."""
+    v = tracks.x[:, 2]
+    mean = b.mean.copy()
+    mean[:, 0] += braking_displacement(v, tracks.accel, t) - v * t
+    return b.replace_arrays(mean=mean)

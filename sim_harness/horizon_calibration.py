@@ -120,7 +120,8 @@ def forecast_pairs(cfg: SimConfig, seeds) -> ForecastPairs:
                     if len(tracks):
                         preds = predict_tracks(tracks, times, cfg.tracker.noise,
                                                origin=scene.ego[:2],
-                                               forecast=cfg.tracker.forecast)
+                                               forecast=cfg.tracker.forecast,
+                                               braking=cfg.tracker.braking_forecast)
                         made.append((step, scene.ego[:2].copy(), preds,
                                      np.asarray(tracks.truth)))
                 if adapter.done:

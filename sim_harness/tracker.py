@@ -117,6 +117,10 @@ def birth(z: np.ndarray, R: np.ndarray, velocity_prior: np.ndarray,
     return x, P
 
 
+#: Frames over which the acceleration is the velocity's change (1 s at 5 Hz).
+ACCEL_WINDOW = 5
+
+
 @dataclass
 class Tracks:
     """Struct-of-arrays track table.
@@ -127,7 +131,9 @@ class Tracks:
     shape_mean : (T, 4) [log l, log w, sin 2phi, cos 2phi] of the last detection.
     shape_cov : (T, 4, 4) its covariance. misses : (T,) frames since the last hit.
     hits : (T,) number of hits. truth : (T,) id of the true object of the last
-    detection (-1: a false positive), used by metrics only.
+    detection (-1: a false positive), used by metrics only. accel : (T,) the
+    along-road acceleration estimate [m/s^2] and vx_hist : (T, ACCEL_WINDOW) the
+    filter's along-road velocity over the last frames (:func:`update_accel`).
     """
 
     ids: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
@@ -138,6 +144,8 @@ class Tracks:
     misses: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     hits: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     truth: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    accel: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    vx_hist: np.ndarray = field(default_factory=lambda: np.zeros((0, ACCEL_WINDOW)))
 
     def __len__(self) -> int:
         return int(self.ids.size)
@@ -163,7 +171,27 @@ class Tracks:
                               origin=origin)
 
 
-_FIELDS = ("ids", "x", "P", "shape_mean", "shape_cov", "misses", "hits", "truth")
+_FIELDS = ("ids", "x", "P", "shape_mean", "shape_cov", "misses", "hits", "truth", "accel",
+           "vx_hist")
+
+def update_accel(vx_hist: np.ndarray, vx: np.ndarray, dt: float,
+                 hits: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The along-road velocity history (T, ACCEL_WINDOW) shifted by one frame with the
+    filter's velocities vx (T,) now, and the acceleration estimate (T,) [m/s^2].
+
+    The estimate is the change of the filter's along-road velocity over the last
+    ``ACCEL_WINDOW - 1`` frames of ``dt`` [s] (the tracker's frames are regular): a
+    constant-velocity filter has no acceleration state, and single-frame differences
+    jump where a maneuver-pass update moves the velocity by a step. 0 until a track
+    has :data:`ACCEL_WINDOW` hits (the first updates pull the velocity from the birth
+    prior to the vehicle's, which is no acceleration) and when ``dt`` is 0.
+    """
+    hist = np.concatenate([vx_hist[:, 1:], vx[:, None]], axis=1)
+    span = (ACCEL_WINDOW - 1) * dt
+    if span <= 0:
+        return hist, np.zeros(vx.shape[0])
+    a = (hist[:, -1] - hist[:, 0]) / span
+    return hist, np.where(hits >= ACCEL_WINDOW, a, 0.0)
 
 
 def tracker_step(tracks: Tracks, dets: UncertainBoxes, dt: float, cfg: TrackerConfig,
@@ -188,9 +216,23 @@ def tracker_step(tracks: Tracks, dets: UncertainBoxes, dt: float, cfg: TrackerCo
                  else np.full(len(dets), -1, dtype=np.int64))
     x, P = kf_predict(tracks.x, tracks.P, dt, cfg.noise)
     tr = Tracks(tracks.ids.copy(), x, P, tracks.shape_mean.copy(), tracks.shape_cov.copy(),
-                tracks.misses + 1, tracks.hits.copy(), tracks.truth.copy())
+                tracks.misses + 1, tracks.hits.copy(), tracks.truth.copy(),
+                tracks.accel.copy(), tracks.vx_hist.copy())
     z, R = det_mean[:, :2], measurement_floor(det_cov[:, :2, :2], cfg.min_measurement_std)
     rows, cols = associate(mahalanobis2(tr.x, tr.P, z, R), cfg.gate_chi2)
+    if cfg.maneuver_noise is not None and len(tr) and z.shape[0]:
+        # The maneuver pass: tracks left without a detection are predicted again with
+        # the maneuver density (a lead braking at 6-8 m/s^2 leaves the constant-velocity
+        # gate within a second) and offered the detections left over.
+        free_t = np.setdiff1d(np.arange(len(tr)), rows)
+        free_d = np.setdiff1d(np.arange(z.shape[0]), cols)
+        if free_t.size and free_d.size:
+            xm, Pm = kf_predict(tracks.x[free_t], tracks.P[free_t], dt, cfg.maneuver)
+            r2, c2 = associate(mahalanobis2(xm, Pm, z[free_d], R[free_d]), cfg.gate_chi2)
+            if r2.size:
+                tr.x[free_t[r2]], tr.P[free_t[r2]] = xm[r2], Pm[r2]
+                rows = np.concatenate([rows, free_t[r2]])
+                cols = np.concatenate([cols, free_d[c2]])
     if rows.size:
         xu, Pu = kf_update(tr.x[rows], tr.P[rows], z[cols], R[cols])
         if cfg.position_floor:
@@ -201,6 +243,7 @@ def tracker_step(tracks: Tracks, dets: UncertainBoxes, dt: float, cfg: TrackerCo
         tr.misses[rows] = 0
         tr.hits[rows] += 1
         tr.truth[rows] = det_truth[cols]
+    tr.vx_hist, tr.accel = update_accel(tr.vx_hist, tr.x[:, 2], dt, tr.hits)
     alive = tr.select(tr.misses <= cfg.max_misses)
     new = np.setdiff1d(np.arange(det_mean.shape[0]), cols)
     if new.size:
@@ -208,7 +251,8 @@ def tracker_step(tracks: Tracks, dets: UncertainBoxes, dt: float, cfg: TrackerCo
         born = Tracks(np.arange(next_id, next_id + new.size, dtype=np.int64), bx, bP,
                       det_mean[new, 2:].copy(), det_cov[new, 2:, 2:].copy(),
                       np.zeros(new.size, dtype=np.int64), np.ones(new.size, dtype=np.int64),
-                      det_truth[new].astype(np.int64))
+                      det_truth[new].astype(np.int64), np.zeros(new.size),
+                      np.repeat(bx[:, 2:3], ACCEL_WINDOW, axis=1))
         alive = Tracks.concat(alive, born)
         next_id += int(new.size)
     return alive, next_id

@@ -7,6 +7,7 @@ from scipy.stats import chi2
 from sim_harness.config import TrackerConfig
 from sim_harness.forecast import predict_tracks
 from sim_harness.tracker import (
+    ACCEL_WINDOW,
     Tracker,
     Tracks,
     associate,
@@ -14,6 +15,7 @@ from sim_harness.tracker import (
     kf_update,
     mahalanobis2,
     tracker_step,
+    update_accel,
 )
 from uncertain_objects import UncertainBoxes
 from uncertain_objects.prediction import transition
@@ -235,3 +237,76 @@ def test_measurement_floor_keeps_an_exact_lane_changer_tracked():
     assert births(0.0) == 3
     assert births(TrackerConfig().min_measurement_std) == 2
     assert births(0.2) == 1
+
+
+def _braking_run(cfg, a, var, seed, frames=16, v0=25.0):
+    """Track one vehicle braking at a [m/s^2] from v0, seen every 0.2 s with position
+    variance var; returns the track ids seen and the acceleration estimates."""
+    rng = np.random.default_rng(seed)
+    tracker = Tracker(cfg)
+    tracker.velocity_prior = np.array([v0, 0.0])
+    ids, acc = set(), []
+    for k in range(frames):
+        t = 0.2 * k
+        x = v0 * t - 0.5 * a * t * t if a * t < v0 else v0 * v0 / (2 * a)
+        tracker.step(_det([[x + np.sqrt(var) * rng.standard_normal(), 0.0]], var=var),
+                     0.2 if k else 0.0)
+        ids.add(int(tracker.tracks.ids[0]))
+        acc.append(float(tracker.tracks.accel[0]))
+    return ids, np.array(acc)
+
+
+@pytest.mark.parametrize("a", [6.0, 8.0])
+def test_a_braking_lead_keeps_its_track(a):
+    # the constant-velocity gate alone loses a hard-braking lead within a second at every
+    # noise level (its track dies and is re-born); the maneuver pass keeps it
+    for var in (1e-4, 0.01, 0.04):
+        for seed in range(3):
+            ids, _ = _braking_run(TrackerConfig(), a, var, seed)
+            assert len(ids) == 1, (a, var, seed)
+            lost, _ = _braking_run(TrackerConfig(maneuver_noise=None), a, var, seed)
+            assert len(lost) > 1, (a, var, seed)
+
+
+def test_acceleration_estimate_follows_a_braking_vehicle():
+    # the velocity change over ACCEL_WINDOW frames: none before ACCEL_WINDOW hits, then
+    # the deceleration (a constant-velocity filter lags a constant acceleration by a
+    # constant velocity)
+    for a in (6.0, 8.0):
+        _, acc = _braking_run(TrackerConfig(), a, 1e-4, 0)
+        assert np.all(acc[:ACCEL_WINDOW - 1] == 0.0)
+        assert np.mean(acc[-8:]) == pytest.approx(-a, abs=0.5)
+    # a steady vehicle at calibrated noise has none to speak of
+    _, steady = _braking_run(TrackerConfig(), 0.0, 0.04, 1, frames=200, v0=20.0)
+    assert np.all(np.abs(steady) < 2.0)
+
+
+def test_update_accel_by_hand():
+    hist = np.array([[20.0, 19.0, 18.0, 17.0, 16.0], [5.0, 5.0, 5.0, 5.0, 5.0]])
+    new, acc = update_accel(hist, np.array([15.0, 5.0]), 0.2, np.array([ACCEL_WINDOW, 2]))
+    np.testing.assert_array_equal(new, [[19.0, 18.0, 17.0, 16.0, 15.0], [5.0] * 5])
+    # (15 - 19) / (4 * 0.2) = -5; the young track gets none
+    np.testing.assert_allclose(acc, [-5.0, 0.0])
+    _, none = update_accel(hist, np.array([15.0, 5.0]), 0.0, np.array([9, 9]))
+    np.testing.assert_array_equal(none, [0.0, 0.0])
+
+
+def test_braking_forecast_moves_only_braking_means():
+    n = 3
+    x = np.column_stack([np.zeros(n), np.zeros(n), np.array([20.0, 20.0, 10.0]), np.zeros(n)])
+    P = np.tile(np.diag([0.04, 0.04, 0.25, 0.25]), (n, 1, 1))
+    tracks = Tracks(ids=np.arange(n), x=x, P=P,
+                    shape_mean=np.tile([np.log(4.5), np.log(1.9), 0.0, 1.0], (n, 1)),
+                    shape_cov=np.tile(np.eye(4) * 1e-3, (n, 1, 1)),
+                    misses=np.zeros(n, dtype=np.int64), hits=np.full(n, 9),
+                    truth=np.arange(n), accel=np.array([-8.0, -1.0, -5.0]))
+    times = np.array([0.0, 1.0, 3.0])
+    cv = predict_tracks(tracks, times, 0.5)
+    br = predict_tracks(tracks, times, 0.5, braking=True)
+    # by hand: 20 t - 4 t^2 until 2.5 s (25 m), CV under the threshold, 10 m/s at -5 stops
+    # after 2 s and 10 m
+    np.testing.assert_allclose([b.mean[:, 0] for b in br],
+                               [[0, 0, 0], [16, 20, 7.5], [25, 60, 10]])
+    for b, c in zip(br, cv):
+        np.testing.assert_array_equal(b.cov, c.cov)
+        np.testing.assert_array_equal(b.mean[:, 1:], c.mean[:, 1:])
