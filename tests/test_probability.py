@@ -158,9 +158,10 @@ def test_bound_is_never_below_the_monte_carlo_lower_limit(bound_cases):
 
 
 def test_bound_is_verified_by_the_public_hull(bound_cases):
-    """The hull at 1 - bound misses the ego; one a little larger (nested) meets it."""
+    """The equal split's bound: the public hull at 1 - bound misses the ego; one a
+    little larger (nested) meets it."""
     for ego, obj, _, _ in bound_cases[::10]:
-        bound = collision_probability_bound(ego, obj, rtol=0.01)
+        bound = collision_probability_bound(ego, obj, rtol=0.01, split="equal")
         if bound >= 1.0:
             continue
         ego_poly = shapely.Polygon(ego)
@@ -174,8 +175,13 @@ def test_bound_special_cases():
     # Overlapping the median box: 1. Just beside it: at most the P_MIN hull misses it
     # (at tiny levels the one-sided extent quantile lies below the median extent).
     assert collision_probability_bound(box.corners() + [1.0, 0.0], box) == 1.0
-    assert collision_probability_bound(box.corners() + [4.001, 0.0], box) >= 1.0 - 1e-6
-    assert collision_probability_bound(box.corners() + [4.001, 3.0], box) > 0.5
+    beside, above = box.corners() + [4.001, 0.0], box.corners() + [4.001, 3.0]
+    assert collision_probability_bound(beside, box, split="equal") >= 1.0 - 1e-6
+    assert collision_probability_bound(above, box, split="equal") > 0.5
+    # the split chosen for the ego: tighter, and still above the truth (0.492 and 0.084
+    # by 400,000 samples)
+    assert 0.5 < collision_probability_bound(beside, box) < 0.99
+    assert 0.09 < collision_probability_bound(above, box) < 0.5
     assert collision_probability_bound(box.corners() + [500.0, 0.0], box) == pytest.approx(
         1.0 - P_MAX, rel=1e-3)
     zero = UncertainBox([0, 0, np.log(4), np.log(2), 0, 1])

@@ -346,14 +346,7 @@ def wedge_half_width(m: np.ndarray, S: np.ndarray, one_minus_p: np.ndarray):
         return lo_f
 
     z_target = -ndtri(0.5 * one_minus_p)
-    # start: each half-plane statistic's tail at q / 2 (the tails' overlap neglected),
-    # r sin x = z sd(U_k), a quadratic in tan x for either side; the mean of the two
-    # angles (without correlation: tan x = z sd_t / sqrt(r^2 - z^2 var_r))
-    z2 = z_target * z_target
-    quad_a = r * r - z2 * srr
-    disc = np.sqrt(np.maximum(z2 * z2 * srt * srt + quad_a * z2 * stt, 0.0))
-    x0 = 0.5 * (np.arctan2(disc + z2 * srt, quad_a) + np.arctan2(disc - z2 * srt, quad_a))
-    x0 = np.clip(np.where(quad_a > 0, x0, 0.5 * np.pi), 1e-9, np.pi * (1 - 1e-9))
+    x0 = _start(r, srr, stt, srt, z_target)
     step = np.pi / 2.0 ** _BISECTION_STEPS
 
     def check(i, jj):
@@ -403,6 +396,50 @@ def wedge_half_width(m: np.ndarray, S: np.ndarray, one_minus_p: np.ndarray):
         hi[todo] = bhi
     full = hi >= np.pi * (1 - 1e-9)
     return 0.5 * theta_c, np.where(full, 0.5 * np.pi, 0.5 * hi)
+
+
+def _start(r, srr, stt, srt, z_target):
+    """The normal approximation of the half-width (of theta) holding ``1 - q``, z_target
+    ``= -ndtri(q / 2)``: each half-plane statistic's tail at q / 2 (the tails' overlap
+    neglected), r sin x = z sd(U_k), a quadratic in tan x for either side; the mean of
+    the two angles (without correlation: tan x = z sd_t / sqrt(r^2 - z^2 var_r))."""
+    z2 = z_target * z_target
+    quad_a = r * r - z2 * srr
+    disc = np.sqrt(np.maximum(z2 * z2 * srt * srt + quad_a * z2 * stt, 0.0))
+    x0 = 0.5 * (np.arctan2(disc + z2 * srt, quad_a) + np.arctan2(disc - z2 * srt, quad_a))
+    return np.clip(np.where(quad_a > 0, x0, 0.5 * np.pi), 1e-9, np.pi * (1 - 1e-9))
+
+
+def certified_intervals(m: np.ndarray, S: np.ndarray, one_minus_p: np.ndarray):
+    """Heading intervals near those of :func:`wedge_half_width`, each with a certified
+    tail, at one mass evaluation each (no search): the normal approximation of the
+    half-width for ``one_minus_p`` (N, G), then the interval's mass minus its error
+    bound (:func:`centred_interval_mass_with_error`). Half-widths are made
+    non-decreasing along each row, and the returned tails ``1 - certified mass``
+    (N, G), at least 0, are what the intervals hold for sure (not one_minus_p).
+    Returns phi_c (N,), delta (N, G) [rad] (as :func:`wedge_half_width`) and the tails.
+    """
+    n, g = one_minus_p.shape
+    theta_c = np.arctan2(m[:, 1], m[:, 0])
+    r = np.hypot(m[:, 0], m[:, 1])
+    _, _, lr, lt, dl = _rotate(m, S, theta_c)
+    srr, stt, srt = _moments(lr, lt)
+    rep = np.repeat(np.arange(n), g)
+    q = np.clip(one_minus_p.ravel(), 1e-300, 1.0)
+    half = _start(r[rep], srr[rep], stt[rep], srt[rep], -ndtri(0.5 * q))
+
+    def tails(x):
+        mass, err = _mass_with_error(r[rep], np.zeros(n * g), lr[rep], lt[rep],
+                                     -1e-12 * r[rep], x, dl[rep])
+        return np.clip(1.0 - (mass - err), 0.0, 1.0)
+
+    # where the approximation is poor (wide spreads), the solver's interval instead
+    # (not for tails that the error bounds themselves decide)
+    poor = np.flatnonzero((tails(half) > 1.5 * q) & (q < 0.5) & (q > 1e3 * CDF_ERROR))
+    if poor.size:
+        half[poor] = 2.0 * wedge_half_width(m[rep[poor]], S[rep[poor]], q[poor])[1]
+    half = np.maximum.accumulate(half.reshape(n, g), axis=1).ravel()
+    return 0.5 * theta_c, 0.5 * half.reshape(n, g), tails(half).reshape(n, g)
 
 
 def _newton(idx, x, f_bounds, z_target, one_minus_p, step, r, srr, stt, srt):

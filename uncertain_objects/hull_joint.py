@@ -123,20 +123,40 @@ def joint_sets(mean: np.ndarray, cov: np.ndarray, p: np.ndarray, weights=None):
     covariance: chi2 (position), l_u, w_u [m], phi_c, delta [rad]. ``weights``: the
     groups' shares of the level, see :func:`group_shares` (default equal)."""
     lp = np.log(p)[:, None] * group_shares(cov, weights)  # (N, 3): log of each group's p
+    return group_sets(mean, cov, lp)
+
+
+def group_sets(mean: np.ndarray, cov: np.ndarray, lp: np.ndarray):
+    """The sets of :func:`joint_sets` at given group levels: ``lp`` (N, 3) the log of
+    each group's level (position, extent, heading). Any levels whose product is p give
+    sets holding every group at once with probability >= p (``docs/design.md``)."""
     with np.errstate(divide="ignore"):
-        log1m_g = np.log(-np.expm1(lp))
-    q6_g = -np.expm1(0.5 * lp)
-    log1m = log1m_g[:, 2]  # the heading's
-    q6 = q6_g[:, 1]  # the extents'
-    chi2 = -2.0 * log1m_g[:, 0]
-    chi2_rot = -2.0 * log1m
-    ext_ind, rot_ind = independent_groups(cov)
+        chi2 = -2.0 * np.log(-np.expm1(lp[:, 0]))
+    l_u, w_u = extent_sets(mean, cov, lp[:, 1])
+    phi_c, delta = heading_sets(mean, cov, lp[:, 2])
+    return dict(chi2=chi2, l_u=l_u, w_u=w_u, phi_c=phi_c, delta=delta)
+
+
+def extent_sets(mean: np.ndarray, cov: np.ndarray, lp_ext: np.ndarray):
+    """The extent set's upper corner ``(l_u, w_u)`` (N,) [m] at levels ``exp(lp_ext)``:
+    one-sided bounds where log l and log w are independent of each other and of the
+    rest, else two slabs (module docstring); inf beyond float range."""
+    q6 = -np.expm1(0.5 * lp_ext)
+    ext_ind, _ = independent_groups(cov)
     z = -ndtri(np.where(ext_ind, q6, 0.5 * q6))
     sd_l = np.sqrt(np.maximum(cov[:, 2, 2], 0.0))
     sd_w = np.sqrt(np.maximum(cov[:, 3, 3], 0.0))
     with np.errstate(over="ignore"):  # beyond float range: inf, refused by joint_rings
-        l_u = np.exp(mean[:, 2] + z * sd_l)
-        w_u = np.exp(mean[:, 3] + z * sd_w)
+        return np.exp(mean[:, 2] + z * sd_l), np.exp(mean[:, 3] + z * sd_w)
+
+
+def heading_sets(mean: np.ndarray, cov: np.ndarray, lp_rot: np.ndarray):
+    """The heading interval ``(phi_c, delta)`` (N,) [rad] at levels ``exp(lp_rot)``: the
+    exact wedge where the heading pair is independent of the rest, else the rays
+    through the Mahalanobis ellipse (module docstring)."""
+    with np.errstate(divide="ignore"):
+        log1m = np.log(-np.expm1(lp_rot))
+    _, rot_ind = independent_groups(cov)
     m = mean[:, [5, 4]]
     S = cov[:, [5, 4]][:, :, [5, 4]]
     phi_c, delta = np.empty(len(mean)), np.empty(len(mean))
@@ -146,8 +166,9 @@ def joint_sets(mean: np.ndarray, cov: np.ndarray, p: np.ndarray, weights=None):
         if exact:  # 1 - p_rot = exp(log1m)
             phi_c[sel], delta[sel] = wedge_half_width(m[sel], S[sel], np.exp(log1m[sel]))
         else:
-            phi_c[sel], delta[sel] = ellipse_heading_interval(m[sel], S[sel], chi2_rot[sel])
-    return dict(chi2=chi2, l_u=l_u, w_u=w_u, phi_c=phi_c, delta=delta)
+            phi_c[sel], delta[sel] = ellipse_heading_interval(m[sel], S[sel],
+                                                              -2.0 * log1m[sel])
+    return phi_c, delta
 
 
 def joint_support(mean: np.ndarray, cov: np.ndarray, p: np.ndarray, psi: np.ndarray):
