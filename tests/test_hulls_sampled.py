@@ -19,13 +19,14 @@ CANNOT_BE_TIGHT = {"zero_variance"}
 
 
 LEVELS = [0.5, 0.9, 0.95, 0.99]
-# Degenerate cases whose footprint distribution is defined only up to round-off: a heading
-# mean of 1e-9 against a spread of 1 across it, in a covariance singular to round-off,
-# whose hidden small spread (1e-8, the eigenvalues' round-off) decides on which side of
-# the origin the heading pair falls. Two exact samplers (eigh, SVD) disagree there, so a
-# sample-based level is tight only against its own sampler; the joint hull, which
-# charges that spread, covers either (test_degenerate_catalogue).
-SAMPLER_DEPENDENT = {"heading_mean_1e-9_tangential_rank1"}
+# A heading mean of 1e-9 against a spread of 1 across it, in a covariance singular to
+# round-off: the headings sit in two atoms at +-pi/4 of the spread's direction, so the
+# coverage jumps from one atom to both and cannot be tuned to p (the lower side is
+# asserted). Its footprints move by the spread the covariance's round-off may hide, which
+# two exact samplers (eigh, SVD) draw differently: before the sampled hull drew that
+# spread too (hull_sampled.hidden_spread) it held 0.872 of the independent sampler's
+# footprints at every level.
+TWO_ATOMS = {"heading_mean_1e-9_tangential_rank1"}
 
 
 @pytest.fixture(scope="module")
@@ -210,12 +211,23 @@ def test_sampled_tight_on_the_degenerate_catalogue(name):
     p, n_test = 0.9, 8000
     box = DEGENERATE[name]
     hull = confidence_hull(box, p, method="sampled", rng=1)
-    if name in SAMPLER_DEPENDENT:  # the library's own sampler is the reference there
-        corners = sample_footprints(box, n_test, rng=5)
-    else:
-        corners = own_corners(box, n_test, seed=5)
+    corners = own_corners(box, n_test, seed=5)
     cov = float(shapely_inside(hull.vertices, corners, box.mean[:2]).mean())
     se = np.sqrt(p * (1 - p) * (1 / sample_count(p, DELTA) + 1 / n_test))
     assert p - 3 * se <= cov, (name, cov)
-    if name not in SAMPLER_DEPENDENT:  # there, the headings sit in two atoms 1e-9 inside
-        assert cov <= p + 0.02 + 3 * se, (name, cov)  # +-pi/2: all or nothing, not tight
+    if name not in TWO_ATOMS:  # there, one atom or both: all or nothing, not tight
+        assert cov <= p + 0.02 + 3 * se, (name, cov)
+
+
+@pytest.mark.parametrize("p", [0.9, 0.95, 0.99, 0.999])
+def test_sampled_covers_the_spread_round_off_hides(p):
+    # the two-atom heading case against numpy's SVD sampler, whose samples carry the
+    # spread of the covariance's round-off: 0.872 at every level before the sampled
+    # hull drew that spread too
+    from test_degenerate_catalogue import own_corners, shapely_inside
+
+    box = DEGENERATE["heading_mean_1e-9_tangential_rank1"]
+    corners = own_corners(box, 8000, seed=17)
+    hull = confidence_hull(box, p, method="sampled", rng=3)
+    cov = float(shapely_inside(hull.vertices, corners, box.mean[:2]).mean())
+    assert cov >= p - 3 * np.sqrt(p * (1 - p) * (1 / sample_count(p, DELTA) + 1 / 8000)), cov
