@@ -307,7 +307,7 @@ class Planner:
         if self.cfg.ignore_unavoidable_beside:
             raw, per = self.conflict_hits(ego_polys, obstacles)
             mask = self.unavoidable_beside(per, predictions, near, ego, ego_width)
-            conflicts = (per & ~mask[None]).any(axis=2) if per.shape[2] else raw
+            conflicts = _without(raw, per, mask)
         else:
             conflicts = self.conflicts(ego_polys, obstacles)
         blocked = conflicts[:, :self.n_hard].any(axis=1)
@@ -365,11 +365,8 @@ class Planner:
             ro_s = rollout(ego, y_ref[best:best + 1], v_s[None, :], self.dt,
                            self.env.substeps, length=ego_length)
             polys = self.ego_swept(ro_s, ego_length, ego_width)
-            if mask is None:
-                c_s = self.conflicts(polys, obstacles)
-            else:
-                raw_s, per_s = self.conflict_hits(polys, obstacles)
-                c_s = (per_s & ~mask[None]).any(axis=2) if per_s.shape[2] else raw_s
+            c_s = (self.conflicts(polys, obstacles) if mask is None
+                   else _without(*self.conflict_hits(polys, obstacles), mask))
             if not c_s[0, :self.n_hard].any():
                 kind, chosen, pick = "smoothed", ro_s, 0
         return Plan(chosen.controls[pick], chosen.states[pick], int(lane_idx[best]), kind,
@@ -455,3 +452,9 @@ class Planner:
         none = Hulls.empty(self.cfg.p, self.cfg.hull)
         return self._brake(ego, length, lanes_y, self.cfg.brake_comfort, "brake", empty,
                            None, none, none, np.zeros((0, self.K + 1, 4)))
+
+
+def _without(raw: np.ndarray, per: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Conflicts (C, J) of :meth:`Planner.conflict_hits` output without the (J, M)
+    conflicts in ``mask`` (``raw`` as it is when there are no obstacles)."""
+    return (per & ~mask[None]).any(axis=2) if per.shape[2] else raw

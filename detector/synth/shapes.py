@@ -209,13 +209,19 @@ def _pedestrian(b: _Builder, l, w, h, u, cloth, owner) -> None:
           SKIN, 0.3 + 0.2 * u[1])
 
 
-def _cyclist(b: _Builder, l, w, h, u, cloth, owner, paint) -> None:
-    wheel_r = min(0.3 + 0.06 * u[0], l / 4)
+def _bicycle_frame(b: _Builder, l, u0, owner, paint) -> float:
+    """Two wheels and the frame of a bicycle of length l; returns the wheel radius."""
+    wheel_r = min(0.3 + 0.06 * u0, l / 4)
     for sx in (-1.0, 1.0):
         b.add(ELLIPSOID, (sx * (l / 2 - wheel_r - 0.01), 0.0, wheel_r),
               (wheel_r, 0.03, wheel_r), owner, TIRE, 0.12, 0.45)
     b.add(BOX, (0.0, 0.0, wheel_r + 0.15), (l / 2 - wheel_r - 0.02, 0.03, 0.12), owner,
           METAL, paint)
+    return wheel_r
+
+
+def _cyclist(b: _Builder, l, w, h, u, cloth, owner, paint) -> None:
+    wheel_r = _bicycle_frame(b, l, u[0], owner, paint)
     seat_z = wheel_r * 2 + 0.2 + 0.1 * u[1]
     leg_r = 0.06
     for sy in (-1.0, 1.0):
@@ -307,12 +313,7 @@ def bicycle(box, u, paint) -> Primitives:
     """
     b = _Builder()
     l, h = box[3], box[5]
-    wheel_r = min(0.3 + 0.06 * u[0], l / 4)
-    for sx in (-1.0, 1.0):
-        b.add(ELLIPSOID, (sx * (l / 2 - wheel_r - 0.01), 0.0, wheel_r),
-              (wheel_r, 0.03, wheel_r), CLUTTER, TIRE, 0.12, 0.45)
-    b.add(BOX, (0.0, 0.0, wheel_r + 0.15), (l / 2 - wheel_r - 0.02, 0.03, 0.12), CLUTTER,
-          METAL, paint)
+    wheel_r = _bicycle_frame(b, l, u[0], CLUTTER, paint)
     top = max(h - 0.03, wheel_r * 2 + 0.1)
     b.add(BOX, (-0.15 - 0.1 * u[1], 0.0, top - 0.05), (0.12, 0.07, 0.03), CLUTTER, CLOTH,
           0.1)
