@@ -131,10 +131,15 @@ def test_braking_lead_brakes_to_its_final_speed_and_the_cut_out_reveals_a_stoppe
     assert kinds == ["brake", "cut_out"]
     brake, cut = (e for e in res.events if e.scripted)
     assert brake.time == pytest.approx(4.0)
-    assert cfg.gap_range[0] - 0.1 <= brake.gap <= cfg.gap_range[1] + 0.1
-    # escorted at the ego's speed until it brakes, one step behind the ego's acceleration
-    # (at most the adapter's 5 m/s^2)
-    assert abs(brake.relative_speed) <= 5.0 * cfg.env.dt + 1e-6
+    # escorted at the ego's speed or faster (its speed floor): never closer than drawn,
+    # never slower than the ego by more than a step of the ego's acceleration (at most
+    # the adapter's 5 m/s^2)
+    assert brake.gap >= cfg.gap_range[0] - 0.1
+    assert brake.relative_speed >= -5.0 * cfg.env.dt - 1e-6
+    glued = drive(replace(cfg, escort_speed_floor=False), 2, ego="reference")
+    gbrake = next(e for e in glued.events if e.scripted)
+    assert cfg.gap_range[0] - 0.1 <= gbrake.gap <= cfg.gap_range[1] + 0.1
+    assert abs(gbrake.relative_speed) <= 5.0 * cfg.env.dt + 1e-6
     assert cfg.decel_range[0] <= brake.decel <= cfg.decel_range[1]
     assert cut.time == pytest.approx(13.0)
     assert cut.gap >= cfg.min_reveal_gap - 1e-9
@@ -291,3 +296,51 @@ def test_a_later_spawn_never_clears_an_actor_whose_event_is_pending():
         cuts = [e for e in res.events if e.kind == "cut_in" and e.scripted]
         assert [e.scheduled for e in cuts] == [3.2, 4.2]
         assert all(e.completed for e in cuts)
+
+
+@pytest.mark.parametrize("floor", [None, 25.0])
+def test_an_escort_with_a_speed_floor_lets_a_braking_ego_fall_back(floor):
+    cfg = replace(get_scenario("cruise"), env=EnvConfig(vehicles=0, duration=6.0))
+    adapter, env, _ = run(cfg, 0, 0)
+    try:
+        ego = env.vehicle
+        ego.speed = 25.0
+        x = ego.position[0] + ego.LENGTH + 20.0
+        v = spawn(env.road, lane_of(ego), x, ego.speed, ego, 0.0)
+        v.escort(lambda t: 20.0, 0.0, speed_floor=floor)
+        gaps, speeds = [], []
+        for _ in range(10):  # 2 s braking at 4 m/s^2: the ego ends near 17 m/s
+            adapter.step(np.array([-4.0, 0.0]))
+            gaps.append(bumper_gap(ego, v))
+            speeds.append(v.speed)
+        assert ego.speed < 19.0
+        if floor is None:  # glued: the drawn gap and the ego's speed, whatever it does
+            np.testing.assert_allclose(gaps, 20.0, atol=0.05)
+            assert speeds[-1] == pytest.approx(ego.speed, abs=1.0)
+        else:  # the lead drives on at its floor and the gap opens by the speed lost
+            assert min(speeds) >= floor - 1e-9
+            assert gaps[-1] > 20.0 + 0.5 * (25.0 - ego.speed) * 2.0 - 1.0
+            assert np.all(np.diff(gaps) > 0)
+        # an ego back above the floor closes up to the drawn gap, never nearer than one
+        # simulation step of closing speed
+        for _ in range(40):
+            adapter.step(np.array([5.0, 0.0]))
+            gaps.append(bumper_gap(ego, v))
+        closing = ego.speed - (25.0 if floor else ego.speed)
+        assert min(gaps) >= 20.0 - closing / cfg.env.simulation_frequency - 0.05
+        assert gaps[-1] == pytest.approx(20.0, abs=0.05)
+    finally:
+        adapter.close()
+
+
+def test_an_escort_rejects_a_bad_speed_floor():
+    cfg = replace(get_scenario("cruise"), env=EnvConfig(vehicles=0, duration=2.0))
+    adapter, env, _ = run(cfg, 0, 0)
+    try:
+        v = spawn(env.road, lane_of(env.vehicle), env.vehicle.position[0] + 30.0, 20.0,
+                  env.vehicle, 0.0)
+        for bad in (-1.0, float("nan"), float("inf")):
+            with pytest.raises(ValueError, match="speed_floor"):
+                v.escort(lambda t: 20.0, 0.0, speed_floor=bad)
+    finally:
+        adapter.close()

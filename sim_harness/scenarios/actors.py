@@ -8,7 +8,12 @@ and the longitudinal command optionally taken over by the script:
   (a kinematic placement: the actor's acceleration is the ego's own). This places an
   actor relative to the ego whatever the ego does, so every arm of a sweep meets the
   same gap and relative speed at the event (docs/design.md, "scenarios"); from the
-  event on the actor is an ordinary highway-env vehicle;
+  event on the actor is an ordinary highway-env vehicle. With a speed floor the actor
+  never drives slower than the floor: an ego that falls back (brakes for the actor, or
+  is slower than the traffic it set up with) leaves the actor ahead of its reference,
+  driving on at the floor until the ego closes up to the reference gap again, so the
+  gap met is never smaller than the scripted one and a cautious ego is not dragged
+  down by an actor glued to it;
 - ``brake``: decelerate at a fixed rate to a final speed and hold it;
 - ``idm``: highway-env's own IDM toward ``target_speed``.
 
@@ -50,14 +55,20 @@ class ScriptedVehicle(IDMVehicle):
             self.KP_LATERAL = 1.0 / float(lateral_tau_s)
         self._gap_ref = None
         self._rel_speed = 0.0
+        self._floor: float | None = None
         self._decel = 0.0
         self._final_speed = 0.0
 
-    def escort(self, gap_ref, rel_speed: float) -> None:
-        """Hold the bumper gap ``gap_ref(clock)`` [m] to the ego at ego speed + ``rel_speed``."""
+    def escort(self, gap_ref, rel_speed: float, speed_floor: float | None = None) -> None:
+        """Hold the bumper gap ``gap_ref(clock)`` [m] to the ego at ego speed + ``rel_speed``;
+        with ``speed_floor`` [m/s], at least that gap and at least that speed (see the
+        module docstring)."""
+        if speed_floor is not None and not (np.isfinite(speed_floor) and speed_floor >= 0):
+            raise ValueError(f"speed_floor must be finite and >= 0, got {speed_floor!r}")
         self.mode = "escort"
         self._gap_ref = gap_ref
         self._rel_speed = float(rel_speed)
+        self._floor = None if speed_floor is None else float(speed_floor)
 
     def brake(self, decel: float, final_speed: float) -> None:
         """Decelerate at ``decel`` [m/s^2] to ``final_speed`` [m/s], then hold it."""
@@ -79,10 +90,19 @@ class ScriptedVehicle(IDMVehicle):
             # kinematic escort: placed at the reference gap and speed, so that the gap and
             # relative speed at the event do not depend on how the ego drives
             ego = self.ego
-            self.position[0] = (ego.position[0] + 0.5 * (ego.LENGTH + self.LENGTH)
-                                + self._gap_ref(self.clock))
+            x_ref = (ego.position[0] + 0.5 * (ego.LENGTH + self.LENGTH)
+                     + self._gap_ref(self.clock))
             along = ego.speed * np.cos(ego.heading)
-            self.speed = max(along + self._rel_speed, 0.0) / max(np.cos(self.heading), 0.5)
+            cos_h = max(np.cos(self.heading), 0.5)
+            speed = max(along + self._rel_speed, 0.0)
+            if self._floor is None:
+                self.position[0] = x_ref
+            elif x_ref >= self.position[0]:  # at the reference: escorted, at least the floor
+                self.position[0] = x_ref
+                speed = max(speed, self._floor)
+            else:  # ahead of it (the ego fell back): the floor, until the ego closes up
+                speed = self._floor
+            self.speed = speed / cos_h
             self.action["acceleration"] = 0.0
         elif self.mode == "brake":
             if self.speed > self._final_speed + 1e-9:

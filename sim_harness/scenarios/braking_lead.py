@@ -2,7 +2,8 @@
 
 Brake events: ``setup_s`` before each time in ``brake_times`` a lead appears in the
 ego's lane (the lane between it and the ego cleared) and is escorted at the ego's
-speed at a bumper gap drawn from ``gap_range``; at the time it brakes at a rate drawn
+speed at a bumper gap drawn from ``gap_range`` (never slower than it was spawned, so the
+gap only opens when the ego falls back); at the time it brakes at a rate drawn
 from ``decel_range`` to ``final_speed``, holds that for ``hold_s`` and drives on under
 highway-env's IDM.
 
@@ -47,6 +48,10 @@ class BrakingLeadConfig:
     setup_s : leads appear this long before their event [s].
     release_speed : [m/s]. ego_target_speed : the ego's target speed for traffic's
         MOBIL [m/s] (see :class:`sim_harness.scenarios.events.EventScript`).
+    escort_speed_floor : escorted leads never drive slower than they were spawned (the
+        ego's speed then), so an ego that falls back opens the gap instead of dragging
+        the lead down with it (:meth:`~sim_harness.scenarios.actors.ScriptedVehicle.
+        escort`); False: glued to the ego at the drawn gap whatever it does.
     """
 
     env: EnvConfig = field(default_factory=lambda: EnvConfig(duration=30.0))
@@ -63,6 +68,7 @@ class BrakingLeadConfig:
     setup_s: float = 4.0
     release_speed: float = 30.0
     ego_target_speed: float | None = 30.0
+    escort_speed_floor: bool = True
 
     name = "braking_lead"
 
@@ -114,7 +120,8 @@ class BrakingLeadScript(EventScript):
                      keep=self.keep(env))
         self.removed += gone
         v = spawn(road, lane, x, ego.speed, ego, now, lateral_tau_s=tau)
-        v.escort(lambda t, g=gap: g, 0.0)
+        v.escort(lambda t, g=gap: g, 0.0,
+                 speed_floor=ego.speed if self.cfg.escort_speed_floor else None)
         self.actors.append(v)
         return v, len(gone)
 

@@ -4,7 +4,8 @@ Each cut-in vehicle appears ``setup_s`` before its lane change in a lane next to
 ego's, escorted so that it enters the ego's lane ``cross_delay_s`` after the lane
 change starts with a bumper gap and a speed relative to the ego drawn per event
 (gap in ``gap_range``, relative speed in ``relative_speed_range``, negative: slower
-than the ego). After entering it keeps its speed for ``hold_s`` and then drives on
+than the ego), never slower than it was spawned (an ego that falls back meets it
+further ahead). After entering it keeps its speed for ``hold_s`` and then drives on
 under highway-env's IDM toward ``release_speed``. See docs/design.md, "scenarios".
 """
 
@@ -44,6 +45,10 @@ class CutInConfig:
     hold_s : the vehicle keeps its speed this long after entering [s].
     release_speed : then highway-env's IDM drives it toward this speed [m/s].
     ego_target_speed : the ego's target speed as traffic's MOBIL sees it [m/s].
+    escort_speed_floor : a cut-in vehicle never drives slower than it was spawned, so an
+        ego that falls back meets it further ahead instead of dragging it down
+        (:meth:`~sim_harness.scenarios.actors.ScriptedVehicle.escort`); False: glued to
+        the ego on the drawn gap reference whatever it does.
     """
 
     env: EnvConfig = field(default_factory=lambda: EnvConfig(duration=30.0))
@@ -57,6 +62,7 @@ class CutInConfig:
     hold_s: float = 2.0
     release_speed: float = 30.0
     ego_target_speed: float | None = 30.0
+    escort_speed_floor: bool = True
 
     name = "cut_in"
 
@@ -128,9 +134,10 @@ class CutInScript(EventScript):
                               reach + length + 10.0, keep=self.keep(env))
                 self.removed += gone
                 self._cleared[i] = len(gone)
-                v = spawn(road, lane, x, max(ego.speed + self.rel_speeds[i], 0.0), ego, now,
-                          lateral_tau_s=cfg.lateral_tau_s)
-                v.escort(ref, float(self.rel_speeds[i]))
+                v0 = max(ego.speed + self.rel_speeds[i], 0.0)
+                v = spawn(road, lane, x, v0, ego, now, lateral_tau_s=cfg.lateral_tau_s)
+                v.escort(ref, float(self.rel_speeds[i]),
+                         speed_floor=v0 if cfg.escort_speed_floor else None)
                 self.actors.append(v)
                 self._vehicle[i], self._state[i] = v, "setup"
             elif state == "setup" and now >= t0 - 1e-9:
