@@ -114,6 +114,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ignore-beside", action="store_true",
                    help="conflicts with a vehicle beside the ego that every candidate has "
                    "(braking cannot avoid them) do not block")
+    p.add_argument("--calibration-scenario", default=None,
+                   help="the scenario whose traffic the calibrated hull's horizon "
+                   "calibration drives, on each setting's scene (e.g. cruise: calibrated "
+                   "on nominal traffic, the hazards met only in the episodes; default: "
+                   "each setting's own scenario)")
     p.add_argument("--risk-top-k", type=int, default=3,
                    help="safe candidates scored with risk_bound (0: none, 1: report only, "
                    "default 3)")
@@ -154,8 +159,12 @@ def _base_config(args: argparse.Namespace, scenario: str = "cruise"):
     tracker = replace(base.tracker, forecast=_forecast(args.forecast, scenario),
                       lateral_noise=args.lateral_noise,
                       braking_forecast=args.braking_forecast)
-    return replace(base, env=env, faults=faults, perception=args.perception, planner=planner,
-                   detector=detector, scenario=scenario, tracker=tracker)
+    try:
+        return replace(base, env=env, faults=faults, perception=args.perception,
+                       planner=planner, detector=detector, scenario=scenario, tracker=tracker,
+                       calibration_scenario=args.calibration_scenario)
+    except ValueError as exc:
+        raise CommandError(f"--calibration-scenario: {exc}") from None
 
 
 def _forecast(text: str, scenario: str):

@@ -398,6 +398,11 @@ class SimConfig:
     latency_s : age of every perception frame [s] (:mod:`sim_harness.latency`; 0: none).
     label : the value written to the ``hull`` column (the hull method, ``oracle``
         or ``idm``).
+    calibration_scenario : whose traffic the ``calibrated`` hull's horizon calibration
+        drives (:mod:`sim_harness.horizon_calibration`): None (default) the setting's
+        own scenario, hazards included; a name, that scenario's script on the setting's
+        scene, e.g. ``cruise`` to calibrate on nominal traffic and meet the scripted
+        hazards only in the episodes, as a fleet calibrated on everyday logs would.
     """
 
     env: EnvConfig = field(default_factory=EnvConfig)
@@ -411,17 +416,25 @@ class SimConfig:
     label: str = ""
     scenario: str = "cruise"
     latency_s: float = 0.0
+    calibration_scenario: str | None = None
 
     def __post_init__(self) -> None:
         _choice("perception", self.perception, PERCEPTION_MODES)
         _choice("policy", self.policy, ("planner", "idm"))
         _choice("scenario", self.scenario, SCENARIO_NAMES)
+        if self.calibration_scenario is not None:
+            _choice("calibration_scenario", self.calibration_scenario, SCENARIO_NAMES)
         if not (0.0 <= self.latency_s < 1.0):
             raise ValueError(f"latency_s must lie in [0, 1) s, got {self.latency_s!r}")
 
     @property
     def hull_label(self) -> str:
         return self.label or self.planner.hull
+
+    @property
+    def calibrated_on(self) -> str:
+        """The scenario whose traffic the horizon calibration drives."""
+        return self.calibration_scenario or self.scenario
 
     def to_dict(self) -> dict:
         return asdict(self)

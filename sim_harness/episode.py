@@ -241,6 +241,10 @@ def _row(cfg: SimConfig, seed: int, metrics: EpisodeMetrics, counts: FaultCounts
         "latency_s": cfg.latency_s,
         "seed": int(seed),
         "forecast": forecast_label(cfg.tracker.forecast),
+        # noise: the horizon calibration's traffic; detector: the detector's own fit
+        "calibrated_on": ("" if cfg.policy == "idm" or cfg.planner.hull != "calibrated"
+                          else "detector" if cfg.perception == "detector"
+                          else cfg.calibrated_on),
     }
     row.update(metrics.row())
     row.update(counts.row())

@@ -156,12 +156,15 @@ def planner_levels(planner: PlannerConfig) -> np.ndarray:
 
 def calibration_key(cfg: SimConfig) -> SimConfig:
     """The part of a setting the horizon calibration depends on (the hull method,
-    faults, the label and the episodes' length do not count)."""
+    faults, the label and the episodes' length do not count), with the scenario it
+    drives (``cfg.calibrated_on``: the setting's own, or its ``calibration_scenario``
+    on the setting's scene)."""
     p = cfg.planner
     planner = replace(PlannerConfig(), p=p.p, horizon_s=p.horizon_s, check_dt=p.check_dt,
                       replan_every=p.replan_every, risk_allocation=p.risk_allocation)
     return replace(cfg, planner=planner, faults=FaultConfig(), label="", policy="planner",
-                   env=replace(cfg.env, duration=FIT_DURATION_S))
+                   env=replace(cfg.env, duration=FIT_DURATION_S),
+                   scenario=cfg.calibrated_on, calibration_scenario=None)
 
 
 def fit_horizon_calibration(cfg: SimConfig, episodes: int | None = None) -> HorizonCalibrator:

@@ -49,3 +49,6 @@ def test_calibrated_episode_runs_and_reports_nominal_p():
                   planner=replace(base.planner, hull="calibrated", p=0.9))
     row = run_episode(cfg, 0).row
     assert row["hull"] == "calibrated" and row["p"] == 0.9 and row["steps"] == 16
+    assert row["calibrated_on"] == "cruise"  # its horizon calibration's traffic
+    assert run_episode(replace(cfg, planner=replace(cfg.planner, hull="joint")),
+                       0).row["calibrated_on"] == ""

@@ -80,6 +80,7 @@ def test_detector_episode_with_the_calibrated_hull():
 
     assert rows_to_csv([run_episode(cfg, 0).row]) == rows_to_csv([r.row])  # same seed
     assert r.row["perception"] == "detector" and r.row["hull"] == "calibrated"
+    assert r.row["calibrated_on"] == "detector"  # the detector's own calibration
     assert r.row["steps"] == 7 and r.row["faults_exception"] == 0
     for stage in ("scan", "gridmap", "detector"):
         assert 0 < r.timings[stage] <= r.timings["perceive"]

@@ -171,3 +171,26 @@ def test_horizon_calibration_holds_its_level_on_its_own_pairs():
     # the steps need calibrations of their own: position scales a factor apart
     s = [hc.at(j).scales("Car")[0] for j in range(pairs.times.size)]
     assert max(s) > 1.5 * min(s)
+
+
+def test_the_horizon_calibration_can_drive_another_scenarios_traffic():
+    """``calibration_scenario``: the calibration drives that scenario's script on the
+    setting's scene; here nominal traffic instead of braking_lead's hazard, whose hard
+    braking makes far forecast errors the nominal traffic never has."""
+    cfg = _short("braking_lead")
+    own = calibration_key(cfg)
+    assert own.scenario == cfg.calibrated_on == "braking_lead"
+    assert calibration_key(replace(cfg, calibration_scenario="braking_lead")) == own
+    nominal = calibration_key(replace(cfg, calibration_scenario="cruise"))
+    assert nominal.scenario == "cruise" and nominal.calibration_scenario is None
+    assert nominal.env == own.env  # the setting's scene, another script
+    far = []
+    for key in (own, nominal):
+        pairs = forecast_pairs(key, [1_000_000])
+        bx, truth = pairs.step(pairs.times.size - 1)
+        # the 90th percentile of the along-road error 3.2 s ahead (measured: 13.5 m and
+        # 2.2 m; the largest nominal errors are young tracks')
+        far.append(np.quantile(np.abs(bx.mean[:, 0] - truth.mean(axis=1)[:, 0]), 0.9))
+    assert far[0] > 8.0 and far[1] < 4.0
+    with pytest.raises(ValueError, match="calibration_scenario"):
+        SimConfig(calibration_scenario="merge")

@@ -160,6 +160,12 @@ def test_cli_scene_defaults_to_the_scenarios_and_options_override():
     with pytest.raises(ValueError, match="scenario must be one of"):
         SimConfig(scenario="merge")
     assert SCENARIO_NAMES == tuple(SCENARIOS)  # the config knows every scenario
+    # the horizon calibration's traffic: each setting's own unless named
+    assert dense.calibration_scenario is None and dense.calibrated_on == "dense"
+    nominal = _base_config(_args("--calibration-scenario", "cruise"), "cut_in")
+    assert nominal.calibrated_on == "cruise" and nominal.scenario == "cut_in"
+    with pytest.raises(CommandError, match="calibration_scenario must be one of"):
+        _base_config(_args("--calibration-scenario", "merge"), "cut_in")
 
 
 def _row(scenario, hull, seed, distance, pairs, missed, alarms, events=0, hits=0,
