@@ -228,8 +228,9 @@ def conflict_markdown(summary: dict) -> list[str]:
     return lines + [""]
 
 
-#: Within this much of the oracle's missed-conflict rate a method counts as missing as
-#: few conflicts as the oracle (one percentage point).
+#: A method whose missed-conflict rate is at most the oracle's plus this much counts
+#: as missing as few conflicts as the oracle (one percentage point; missing fewer than
+#: the oracle is on the safe side and counts too).
 NEAR_ORACLE = 0.01
 
 
@@ -246,8 +247,8 @@ def comparisons(summary: dict) -> list[dict]:
     """Per group of comparable settings (:func:`_group`): each method's event
     collisions against median boxes' (one-sided Fisher exact p that median boxes
     collide more often) and its progress, and the method with the lowest false-alarm
-    rate among those whose missed-conflict rate is within :data:`NEAR_ORACLE` of the
-    oracle peer's of the same scenario."""
+    rate among those whose missed-conflict rate exceeds the oracle peer's of the same
+    scenario by at most :data:`NEAR_ORACLE` (fewer misses than the oracle qualify)."""
     rows = summary["settings"]
     oracle = {s.get("scenario", "cruise"): s for s in rows if s["hull"] == "oracle"}
     groups: dict[tuple, list[dict]] = {}
@@ -273,7 +274,7 @@ def comparisons(summary: dict) -> list[dict]:
         if orc is not None and orc.get("missed_conflict_rate") is not None:
             near = [s for s in ss if s.get("missed_conflict_rate") is not None
                     and s.get("false_alarm_rate") is not None
-                    and abs(s["missed_conflict_rate"] - orc["missed_conflict_rate"])
+                    and s["missed_conflict_rate"] - orc["missed_conflict_rate"]
                     <= NEAR_ORACLE]
             if near:
                 b = min(near, key=lambda s: s["false_alarm_rate"])
@@ -293,8 +294,9 @@ def comparison_markdown(summary: dict) -> list[str]:
     lines = ["## Comparisons", "",
              "Event collisions against median boxes' (one-sided Fisher exact test that "
              "median boxes collide more often), and, per group, the method with the lowest "
-             "false-alarm rate among those whose missed-conflict rate is within "
-             f"{NEAR_ORACLE * 100:g} point of the oracle's.", "",
+             "false-alarm rate among those whose missed-conflict rate is at most "
+             f"{NEAR_ORACLE * 100:g} point above the oracle's (fewer misses count too).",
+             "",
              "| setting | event collisions | median boxes' | Fisher p (median more) "
              "| progress vs oracle |", "|---" * 5 + "|"]
     for c in comps:

@@ -296,9 +296,19 @@ def test_comparisons_test_median_boxes_and_pick_the_quiet_method_near_the_oracle
     assert by["joint"]["p_median_more"] < by["calibrated"]["p_median_more"]
     assert by["calibrated"]["progress_vs_oracle"] == pytest.approx(0.8)
     # missed rates 0.05, 0.03, 0.02 against the oracle's 0.03: joint and calibrated are
-    # within one point, calibrated has the fewer false alarms
+    # at most one point above it, calibrated has the fewer false alarms
     best = c["lowest_false_alarm"]
     assert best["setting"].split("/")[2] == "calibrated"
+    assert sorted(x.split("/")[2] for x in best["candidates"]) == ["calibrated", "joint"]
+    # missing far fewer conflicts than the oracle is on the safe side: still a candidate
+    # (an oracle at 0.05 leaves joint 2 and calibrated 3 points below it)
+    rows[3]["missed_conflicts"] = 5
+    best = comparisons(summarize(rows))[0]["lowest_false_alarm"]
+    assert sorted(x.split("/")[2] for x in best["candidates"]) == ["calibrated", "joint",
+                                                                   "median"]
+    assert best["setting"].split("/")[2] == "median"  # 10 false alarms of 100
+    rows[3]["missed_conflicts"] = 2  # an oracle at 0.02: median is 3 points above it
+    best = comparisons(summarize(rows))[0]["lowest_false_alarm"]
     assert sorted(x.split("/")[2] for x in best["candidates"]) == ["calibrated", "joint"]
     text = "\n".join(comparison_markdown(summarize(rows)))
     assert "## Comparisons" in text and f"{want:.3g}" in text
