@@ -105,6 +105,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--hard-horizon", type=float_in(0.0, 60.0, lo_open=True), default=None,
                    help="conflicts up to this time ahead block a candidate [s]; later ones "
                    "cost progress (default: the whole horizon)")
+    p.add_argument("--contingency", type=float_in(0.0, 60.0, lo_open=True), default=None,
+                   metavar="S", help="check each candidate as driven for S seconds, then "
+                   "braking at full deceleration, and score it by its own progress "
+                   "(contingency checks; default: check it as planned over the horizon)")
     p.add_argument("--lateral-noise", type=float_in(0.0, 100.0, lo_open=True), default=None,
                    help="the tracker's process noise across the road [m^2/s^3] (default: "
                    "the same as along it, 0.5)")
@@ -153,9 +157,14 @@ def _base_config(args: argparse.Namespace, scenario: str = "cruise"):
     except ValueError as exc:
         raise CommandError(str(exc)) from None
     faults = FaultConfig.standard() if args.faults else FaultConfig()
-    planner = replace(base.planner, risk_top_k=args.risk_top_k,
-                      risk_allocation=args.risk_allocation, hard_horizon_s=args.hard_horizon,
-                      ignore_unavoidable_beside=args.ignore_beside)
+    try:
+        planner = replace(base.planner, risk_top_k=args.risk_top_k,
+                          risk_allocation=args.risk_allocation,
+                          hard_horizon_s=args.hard_horizon,
+                          ignore_unavoidable_beside=args.ignore_beside,
+                          contingency_s=args.contingency)
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
     tracker = replace(base.tracker, forecast=_forecast(args.forecast, scenario),
                       lateral_noise=args.lateral_noise,
                       braking_forecast=args.braking_forecast)
@@ -164,7 +173,7 @@ def _base_config(args: argparse.Namespace, scenario: str = "cruise"):
                        planner=planner, detector=detector, scenario=scenario, tracker=tracker,
                        calibration_scenario=args.calibration_scenario)
     except ValueError as exc:
-        raise CommandError(f"--calibration-scenario: {exc}") from None
+        raise CommandError(str(exc)) from None
 
 
 def _forecast(text: str, scenario: str):

@@ -269,6 +269,14 @@ class PlannerConfig:
         ``replan_every`` steps long before it gets there. The QP's gaps come from the
         hulls within this time too.
     far_conflict_cost : see ``hard_horizon_s`` [m].
+    contingency_s : commit time [s] of contingency checks (None, default: each candidate
+        is checked as planned over the whole horizon). With it a candidate is checked
+        as its own speed profile for ``contingency_s``, then braking at ``brake_max`` in
+        the same lateral path (:func:`sim_harness.controller.fallback_profile`), and
+        scored by its own progress: a plan is accepted when the ego can drive it until
+        the next plans and still brake clear of every hull, so a far step's wide hull
+        asks for a way out, not for slowing down now. A multiple of the policy step, at
+        least the replanning interval, at most the horizon.
     ignore_unavoidable_beside : conflicts with a vehicle beside the ego (its mean box
         outside the ego's lane band) that every candidate has, the stop included, do
         not block (:meth:`sim_harness.planner.Planner.unavoidable_beside`): wide hulls
@@ -297,9 +305,15 @@ class PlannerConfig:
     hard_horizon_s: float | None = None
     far_conflict_cost: float = 10.0
     ignore_unavoidable_beside: bool = False
+    contingency_s: float | None = None
 
     def __post_init__(self) -> None:
         _choice("hull", self.hull, HULL_METHODS)
+        if self.contingency_s is not None:
+            _positive("contingency_s", self.contingency_s)
+            if self.contingency_s > self.horizon_s:
+                raise ValueError(f"contingency_s must be at most horizon_s {self.horizon_s}, "
+                                 f"got {self.contingency_s!r}")
         _choice("risk_allocation", self.risk_allocation, RISK_ALLOCATIONS)
         if not (0.0 < self.p < 1.0):
             raise ValueError(f"p must lie in (0, 1), got {self.p!r}")
@@ -426,6 +440,12 @@ class SimConfig:
             _choice("calibration_scenario", self.calibration_scenario, SCENARIO_NAMES)
         if not (0.0 <= self.latency_s < 1.0):
             raise ValueError(f"latency_s must lie in [0, 1) s, got {self.latency_s!r}")
+        c, dt = self.planner.contingency_s, self.env.dt
+        if c is not None and (abs(round(c / dt) * dt - c) > 1e-9
+                              or round(c / dt) < self.planner.replan_every):
+            raise ValueError(f"contingency_s must be a multiple of the policy step {dt:g} s "
+                             f"and at least the replanning interval "
+                             f"{self.planner.replan_every * dt:g} s, got {c!r}")
 
     @property
     def hull_label(self) -> str:

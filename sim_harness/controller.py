@@ -141,3 +141,26 @@ def speed_profile(v0: float, v_target: np.ndarray, n: int, dt: float, accel_max:
     up = np.minimum(v0 + accel_max * t[None, :], v_target[:, None])
     down = np.maximum(v0 - brake * t[None, :], v_target[:, None])
     return np.where(v_target[:, None] >= v0, up, down)
+
+
+def fallback_profile(v_ref: np.ndarray, commit: int, dt: float, decel: float) -> np.ndarray:
+    """Speeds (C, n) that follow ``v_ref`` (C, n) for ``commit`` policy steps, then brake
+    at ``decel`` [m/s^2] to a stop; never faster than ``v_ref`` itself.
+
+    The contingency a plan keeps (docs/design.md, "contingency checks"): driving a
+    candidate's first ``commit`` steps is safe when braking from there is.
+
+    >>> fallback_profile(np.full((1, 5), 10.0), 2, 0.5, 4.0).tolist()
+    [[10.0, 10.0, 8.0, 6.0, 4.0]]
+    """
+    v_ref = np.asarray(v_ref, dtype=np.float64)
+    n = v_ref.shape[-1]
+    if not 1 <= commit <= n:
+        raise ValueError(f"commit must lie in [1, {n}] policy steps, got {commit!r}")
+    if not decel > 0:
+        raise ValueError(f"decel must be positive, got {decel!r}")
+    k = np.arange(1, n - commit + 1)
+    brake = np.maximum(v_ref[..., commit - 1:commit] - decel * dt * k, 0.0)
+    out = v_ref.copy()
+    out[..., commit:] = np.minimum(v_ref[..., commit:], brake)
+    return out

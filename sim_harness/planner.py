@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from sim_harness.config import EnvConfig, PlannerConfig
-from sim_harness.controller import Rollout, rollout, speed_profile
+from sim_harness.controller import Rollout, fallback_profile, rollout, speed_profile
 from sim_harness.risk_allocation import horizon_levels
 from sim_harness.speed_qp import NO_GAP, SpeedQP
 from uncertain_objects import CollisionChecker, Hulls, UncertainBoxes, confidence_hulls, risk_bound
@@ -124,6 +124,15 @@ class Planner:
         #: check intervals whose conflicts block a candidate (the rest cost progress)
         self.n_hard = self.J if cfg.hard_horizon_s is None else min(
             self.J, max(1, int(np.ceil(cfg.hard_horizon_s / cfg.check_dt - 1e-9))))
+        #: policy steps a candidate is driven before its contingency brakes (None: off)
+        self.commit = None
+        if cfg.contingency_s is not None:
+            self.commit = int(round(cfg.contingency_s / self.dt))
+            if abs(self.commit * self.dt - cfg.contingency_s) > 1e-9 \
+                    or self.commit < cfg.replan_every:
+                raise ValueError(f"contingency_s must be a multiple of the policy step "
+                                 f"{self.dt} and at least the replanning interval "
+                                 f"{cfg.replan_every * self.dt:g} s, got {cfg.contingency_s!r}")
 
     @property
     def check_times(self) -> np.ndarray:
@@ -210,6 +219,13 @@ class Planner:
         return shared & outside[:-1] & outside[1:]
 
     # -- planning ---------------------------------------------------------------------
+    def checked_profiles(self, v_ref: np.ndarray) -> np.ndarray:
+        """The speed profiles (C, K) the collision checks see: the candidates' own, or
+        with contingency checks each one's fallback (:func:`fallback_profile`)."""
+        if self.commit is None:
+            return v_ref
+        return fallback_profile(v_ref, self.commit, self.dt, self.cfg.brake_max)
+
     def candidates(self, ego: np.ndarray, lanes_y: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Target lanes (C,), lane centres (C,) and speed references (C, K).
@@ -296,7 +312,8 @@ class Planner:
         """
         self._ego_size = (ego_length, ego_width)
         lane_idx, y_ref, v_ref = self.candidates(ego, lanes_y)
-        ro = rollout(ego, y_ref, v_ref, self.dt, self.env.substeps, length=ego_length)
+        ro = rollout(ego, y_ref, self.checked_profiles(v_ref), self.dt, self.env.substeps,
+                     length=ego_length)
         ego_polys = self.ego_swept(ro, ego_length, ego_width)
         # Objects within reach, judged on their mean boxes (hulls are built for them only,
         # except now and at the horizon's end, which the metrics score for every track).
@@ -336,6 +353,10 @@ class Planner:
                                 blocked, blocked_true, hulls_now, hulls_end, ro.states)
             return replace(brake, conflicts=conflicts)
         progress = ro.states[safe, -1, 0] - ego[0]
+        if self.commit is not None:  # scored by the candidates themselves
+            own = rollout(ego, y_ref[safe], v_ref[safe], self.dt, self.env.substeps,
+                          length=ego_length)
+            progress = own.states[:, -1, 0] - ego[0]
         score = progress - LANE_CHANGE_COST * (lane_idx[safe] != cur) \
             - self.cfg.far_conflict_cost * conflicts[safe, self.n_hard:].sum(axis=1)
         risk = np.full(ro.states.shape[0], np.nan)
@@ -362,8 +383,8 @@ class Planner:
         gaps = self._gaps(ro.states[best], ego_length, ego_width, obstacles, ego[0], leads)
         v_s = self.qp.solve(ego[3], v_ref[best], gaps)
         if v_s is not None:
-            ro_s = rollout(ego, y_ref[best:best + 1], v_s[None, :], self.dt,
-                           self.env.substeps, length=ego_length)
+            ro_s = rollout(ego, y_ref[best:best + 1], self.checked_profiles(v_s[None, :]),
+                           self.dt, self.env.substeps, length=ego_length)
             polys = self.ego_swept(ro_s, ego_length, ego_width)
             c_s = (self.conflicts(polys, obstacles) if mask is None
                    else _without(*self.conflict_hits(polys, obstacles), mask))
@@ -419,7 +440,11 @@ class Planner:
         """
         s_max = np.full(self.K, NO_GAP)
         bounds = [o.bounds for o in obstacles]
-        for k in range(min(self.K, self.n_hard * self.check_every)):
+        # with contingency checks only the committed steps bound the travel: later ones
+        # are the fallback's to keep clear
+        steps = min(self.K, self.n_hard * self.check_every,
+                    self.K if self.commit is None else self.commit)
+        for k in range(steps):
             j = min(k // self.check_every, self.J - 1)
             lo, hi = bounds[j]
             if not len(lo):

@@ -176,3 +176,61 @@ def test_hard_horizon_blocks_only_early_conflicts():
     assert pf.blocked[keep] and not ph.blocked[keep]
     with pytest.raises(ValueError, match="hard_horizon_s"):
         PlannerConfig(hard_horizon_s=0.0)
+
+
+def test_fallback_profile_commits_then_brakes_to_a_stop():
+    from sim_harness.controller import fallback_profile
+    v = np.array([[20.0] * 10, [0.0] + [1.0] * 9, np.linspace(20.0, 2.0, 10)])
+    out = fallback_profile(v, 3, 0.2, 5.0)
+    np.testing.assert_array_equal(out[:, :3], v[:, :3])  # the committed steps as planned
+    np.testing.assert_allclose(out[0, 3:], [19.0, 18.0, 17.0, 16.0, 15.0, 14.0, 13.0])
+    assert np.all(out <= v) and np.all(out >= 0.0)  # never faster than planned, no reverse
+    np.testing.assert_allclose(out[2, 3:], v[2, 3:])  # a candidate braking harder stays
+    np.testing.assert_array_equal(fallback_profile(v, 10, 0.2, 5.0), v)  # commit = horizon
+    slow = fallback_profile(np.full((1, 6), 1.0), 1, 0.5, 5.0)
+    np.testing.assert_array_equal(slow[0, 1:], 0.0)  # stops, stays stopped
+    for commit, decel in ((0, 5.0), (11, 5.0), (3, 0.0)):
+        with pytest.raises(ValueError, match="commit|decel"):
+            fallback_profile(v, commit, 0.2, decel)
+
+
+def test_contingency_checks_let_a_far_obstacle_be_braked_for_later():
+    """A stopped car 95 m ahead of an ego at 25 m/s: holding speed for the whole horizon
+    meets it (the footprint reaches a 0.8 s headway ahead), so the plain planner blocks
+    that candidate; holding for 0.8 s and then braking at 5 m/s^2 stays clear (front
+    at 78.5 m at 3.2 s, the car's rear at 92.5 m), so with contingency checks it is free
+    and driven. At 60 m even the fallback meets the car."""
+    env = EnvConfig()
+    ego = np.array([0.0, -4.0, 0.0, 25.0])
+    cfg = PlannerConfig(hull="joint", p=0.95, speed_deltas=(0.0,))
+    plain = Planner(cfg, env)
+    cont = Planner(PlannerConfig(hull="joint", p=0.95, speed_deltas=(0.0,),
+                                 contingency_s=0.8), env)
+    assert cont.commit == 4
+    keep = 0  # the current lane at the current speed
+    preds = _predictions(plain, np.array([[95.0, -4.0]]), np.zeros((1, 2)), std=0.2)
+    p0, p1 = plain.plan(ego, 5.0, 2.0, LANES, preds), cont.plan(ego, 5.0, 2.0, LANES, preds)
+    assert p0.blocked[keep] and not p1.blocked[keep]
+    # what was checked is the fallback: 0.8 s at 25 m/s, then 5 m/s^2 of braking
+    v = p1.candidates[keep, :, 3]
+    np.testing.assert_allclose(v[:5], 25.0, atol=0.05)
+    np.testing.assert_allclose(np.diff(v[5:]), -5.0 * env.dt, atol=0.05)
+    # the driven plan holds its speed through the commit
+    assert p1.kind in ("candidate", "smoothed") and p1.lane == 1
+    np.testing.assert_allclose(p1.states[:5, 3], 25.0, atol=0.5)
+    near = _predictions(plain, np.array([[60.0, -4.0]]), np.zeros((1, 2)), std=0.2)
+    assert cont.plan(ego, 5.0, 2.0, LANES, near).blocked[keep]
+
+
+def test_contingency_settings_are_checked():
+    from sim_harness.config import SimConfig
+    with pytest.raises(ValueError, match="contingency_s"):
+        PlannerConfig(contingency_s=0.0)
+    with pytest.raises(ValueError, match="contingency_s"):
+        PlannerConfig(contingency_s=4.0)  # beyond the 3.2 s horizon
+    for bad in (0.2, 0.5):  # shorter than the 0.4 s replanning interval; off the step
+        with pytest.raises(ValueError, match="contingency_s"):
+            SimConfig(planner=PlannerConfig(contingency_s=bad))
+        with pytest.raises(ValueError, match="contingency_s"):
+            Planner(PlannerConfig(contingency_s=bad), EnvConfig())
+    assert SimConfig(planner=PlannerConfig(contingency_s=0.8)).planner.contingency_s == 0.8

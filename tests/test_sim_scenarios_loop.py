@@ -166,6 +166,12 @@ def test_cli_scene_defaults_to_the_scenarios_and_options_override():
     assert nominal.calibrated_on == "cruise" and nominal.scenario == "cut_in"
     with pytest.raises(CommandError, match="calibration_scenario must be one of"):
         _base_config(_args("--calibration-scenario", "merge"), "cut_in")
+    # contingency checks: a commit time on the policy step, at least one replanning
+    assert cruise.planner.contingency_s is None
+    assert _base_config(_args("--contingency", "0.8"), "cruise").planner.contingency_s == 0.8
+    for bad in ("0.2", "0.5", "4"):
+        with pytest.raises(CommandError, match="contingency_s"):
+            _base_config(_args("--contingency", bad), "cruise")
 
 
 def _row(scenario, hull, seed, distance, pairs, missed, alarms, events=0, hits=0,
