@@ -21,7 +21,8 @@ import torch
 from detector.model.configs import get_config
 from detector.model.detector import TwoStageDetector
 
-__all__ = ["FORMAT", "VERSION", "save_checkpoint", "read_checkpoint", "model_from_checkpoint"]
+__all__ = ["FORMAT", "VERSION", "save_checkpoint", "read_checkpoint", "model_from_checkpoint",
+           "average_checkpoints"]
 
 FORMAT = "uncertain-objects-detector"
 VERSION = 1
@@ -97,3 +98,48 @@ def model_from_checkpoint(data: dict, config: str | None = None) -> TwoStageDete
         raise ValueError(f"checkpoint weights do not fit configuration {cfg.key!r}: "
                          f"{str(exc).splitlines()[0]}") from None
     return model
+
+
+def average_checkpoints(paths, out) -> Path:
+    """Write the mean of the weights of checkpoints of one network to ``out``.
+
+    The checkpoints must share configuration, hyper-parameters, grid and training data
+    (snapshots of one run, e.g. its best and last): floating-point tensors (weights,
+    batch-norm statistics) are averaged, integer ones (batch counts) taken from the
+    last. Training state (optimizer, schedule) is not carried over: the average is a
+    set of weights to run or fine-tune, not a run to resume. Weight averaging of nearby
+    snapshots (Izmailov et al. 2018, "Averaging weights leads to wider optima") often
+    generalises better than either; pick by validation, as any checkpoint.
+
+    Raises ValueError for fewer than two paths or checkpoints of different networks.
+    """
+    paths = [Path(p) for p in paths]
+    if len(paths) < 2:
+        raise ValueError(f"averaging needs at least two checkpoints, got {len(paths)}")
+    cks = [read_checkpoint(p) for p in paths]
+    first = cks[0]
+    for p, c in zip(paths[1:], cks[1:]):
+        for key in ("config", "hparams", "gridspec", "training_data"):
+            if c.get(key) != first.get(key):
+                raise ValueError(f"{p} differs from {paths[0]} in {key!r}: average only "
+                                 f"checkpoints of one network and one run")
+        if set(c["model"]) != set(first["model"]):
+            raise ValueError(f"{p} holds other tensors than {paths[0]}")
+    state = {}
+    for k, v in first["model"].items():
+        if torch.is_floating_point(v):
+            state[k] = sum(c["model"][k].double() for c in cks).div(len(cks)).to(v.dtype)
+        else:
+            state[k] = cks[-1]["model"][k].clone()
+    data = {key: first[key] for key in ("format", "version", "config", "hparams",
+                                        "gridspec")}
+    data["model"] = state
+    data["averaged_from"] = [str(p) for p in paths]
+    if first.get("training_data") is not None:
+        data["training_data"] = dict(first["training_data"])
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp{os.getpid()}")
+    torch.save(data, tmp)
+    os.replace(tmp, out)
+    return out

@@ -156,3 +156,34 @@ def test_the_nested_recipe_trains_from_a_default_checkpoint(tiny_data, tmp_path,
     assert ck["hparams"]["fine"] > 0 and ck["gridspec"]["ground"] == "plane"
     losses = [r["loss"] for r in log["log"] if r["kind"] == "train"]
     assert len(losses) >= 2 and np.isfinite(losses).all()
+
+
+def test_average_weights_of_one_run(tmp_path):
+    import torch
+
+    from detector.checkpoint import average_checkpoints, read_checkpoint, save_checkpoint
+    from detector.model.detector import TwoStageDetector
+    from uncertain_objects.cli import main
+
+    torch.manual_seed(0)
+    a, b = TwoStageDetector("baseline", 5, width=16), TwoStageDetector("baseline", 5, width=16)
+    grid = {"cell": 0.1}
+    pa = save_checkpoint(tmp_path / "a.pt", a, grid, train={"step": 1})
+    pb = save_checkpoint(tmp_path / "b.pt", b, grid)
+    out = average_checkpoints([pa, pb], tmp_path / "mean.pt")
+    got = read_checkpoint(out)
+    sa, sb = a.state_dict(), b.state_dict()
+    for k, v in got["model"].items():
+        if torch.is_floating_point(v):
+            torch.testing.assert_close(v, (sa[k] + sb[k]) / 2)
+        else:
+            assert torch.equal(v, sb[k])
+    assert "train" not in got and got["averaged_from"] == [str(pa), str(pb)]
+    # other networks, one checkpoint, or the output among the inputs are refused
+    other = save_checkpoint(tmp_path / "c.pt", TwoStageDetector("l1_dropout", 5, width=16), grid)
+    with pytest.raises(ValueError, match="differs"):
+        average_checkpoints([pa, other], tmp_path / "x.pt")
+    with pytest.raises(ValueError, match="at least two"):
+        average_checkpoints([pa], tmp_path / "x.pt")
+    assert main(["average-weights", str(pa), str(pb), "--out", str(pa)]) == 2
+    assert main(["average-weights", str(pa), str(pb), "--out", str(tmp_path / "m2.pt")]) == 0
