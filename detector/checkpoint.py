@@ -44,6 +44,11 @@ def save_checkpoint(path, model: TwoStageDetector, gridspec: dict, train: dict |
         data["train"] = train
     if training_data is not None:
         data["training_data"] = dict(training_data)
+    return _atomic_save(data, path)
+
+
+def _atomic_save(data: dict, path: Path) -> Path:
+    """``torch.save`` to a temporary file beside ``path``, then rename it over ``path``."""
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     torch.save(data, tmp)
     os.replace(tmp, path)
@@ -139,7 +144,4 @@ def average_checkpoints(paths, out) -> Path:
         data["training_data"] = dict(first["training_data"])
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp{os.getpid()}")
-    torch.save(data, tmp)
-    os.replace(tmp, out)
-    return out
+    return _atomic_save(data, out)
