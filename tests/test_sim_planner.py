@@ -234,3 +234,25 @@ def test_contingency_settings_are_checked():
         with pytest.raises(ValueError, match="contingency_s"):
             Planner(PlannerConfig(contingency_s=bad), EnvConfig())
     assert SimConfig(planner=PlannerConfig(contingency_s=0.8)).planner.contingency_s == 0.8
+
+
+def test_contingency_qp_gaps_come_from_the_committed_steps_only():
+    """The speed QP's travel bounds: without contingency checks every step behind a car
+    ahead has a gap; with them only the committed steps do (the fallback keeps the
+    rest clear)."""
+    env = EnvConfig()
+    ego = np.array([0.0, -4.0, 0.0, 25.0])
+    plain = Planner(PlannerConfig(hull="joint", p=0.95, speed_deltas=(0.0,)), env)
+    cont = Planner(PlannerConfig(hull="joint", p=0.95, speed_deltas=(0.0,),
+                                 contingency_s=0.8), env)
+    preds = _predictions(plain, np.array([[95.0, -4.0]]), np.zeros((1, 2)), std=0.2)
+    lane_idx, y_ref, v_ref = plain.candidates(ego, LANES)
+    from sim_harness.controller import rollout
+    ro = rollout(ego, y_ref[:1], v_ref[:1], plain.dt, env.substeps, length=5.0)
+    hulls = [plain.hulls(b) for b in preds]
+    obstacles = plain.object_swept(hulls)
+    g_plain = plain._gaps(ro.states[0], 5.0, 2.0, obstacles, ego[0])
+    g_cont = cont._gaps(ro.states[0], 5.0, 2.0, obstacles, ego[0])
+    assert np.all(g_plain < NO_GAP)  # the car bounds every step
+    np.testing.assert_array_equal(g_cont[:cont.commit], g_plain[:cont.commit])
+    assert np.all(g_cont[cont.commit:] == NO_GAP)
