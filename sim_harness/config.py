@@ -328,6 +328,21 @@ class PlannerConfig:
             raise ValueError(f"replan_every must be >= 1, got {self.replan_every!r}")
 
 
+def contingency_steps(planner: PlannerConfig, dt: float) -> int | None:
+    """Policy steps of ``dt`` [s] a candidate is driven before its contingency brakes
+    (None: no contingency checks); ValueError unless ``contingency_s`` is a multiple of
+    ``dt`` and at least the replanning interval."""
+    c = planner.contingency_s
+    if c is None:
+        return None
+    n = int(round(c / dt))
+    if abs(n * dt - c) > 1e-9 or n < planner.replan_every:
+        raise ValueError(f"contingency_s must be a multiple of the policy step {dt:g} s "
+                         f"and at least the replanning interval "
+                         f"{planner.replan_every * dt:g} s, got {c!r}")
+    return n
+
+
 @dataclass(frozen=True)
 class FaultConfig:
     """Injected faults, each a per-frame probability (all zero: no faults).
@@ -440,12 +455,7 @@ class SimConfig:
             _choice("calibration_scenario", self.calibration_scenario, SCENARIO_NAMES)
         if not (0.0 <= self.latency_s < 1.0):
             raise ValueError(f"latency_s must lie in [0, 1) s, got {self.latency_s!r}")
-        c, dt = self.planner.contingency_s, self.env.dt
-        if c is not None and (abs(round(c / dt) * dt - c) > 1e-9
-                              or round(c / dt) < self.planner.replan_every):
-            raise ValueError(f"contingency_s must be a multiple of the policy step {dt:g} s "
-                             f"and at least the replanning interval "
-                             f"{self.planner.replan_every * dt:g} s, got {c!r}")
+        contingency_steps(self.planner, self.env.dt)
 
     @property
     def hull_label(self) -> str:

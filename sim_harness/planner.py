@@ -19,7 +19,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from sim_harness.config import EnvConfig, PlannerConfig
+from sim_harness.config import EnvConfig, PlannerConfig, contingency_steps
 from sim_harness.controller import Rollout, fallback_profile, rollout, speed_profile
 from sim_harness.risk_allocation import horizon_levels
 from sim_harness.speed_qp import NO_GAP, SpeedQP
@@ -125,14 +125,7 @@ class Planner:
         self.n_hard = self.J if cfg.hard_horizon_s is None else min(
             self.J, max(1, int(np.ceil(cfg.hard_horizon_s / cfg.check_dt - 1e-9))))
         #: policy steps a candidate is driven before its contingency brakes (None: off)
-        self.commit = None
-        if cfg.contingency_s is not None:
-            self.commit = int(round(cfg.contingency_s / self.dt))
-            if abs(self.commit * self.dt - cfg.contingency_s) > 1e-9 \
-                    or self.commit < cfg.replan_every:
-                raise ValueError(f"contingency_s must be a multiple of the policy step "
-                                 f"{self.dt} and at least the replanning interval "
-                                 f"{cfg.replan_every * self.dt:g} s, got {cfg.contingency_s!r}")
+        self.commit = contingency_steps(cfg, self.dt)
 
     @property
     def check_times(self) -> np.ndarray:
