@@ -109,9 +109,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    metavar="S", help="check each candidate as driven for S seconds, then "
                    "braking at full deceleration, and score it by its own progress "
                    "(contingency checks; default: check it as planned over the horizon)")
+    p.add_argument("--lane-value", type=float_in(0.0, 60.0), default=0.0, metavar="S",
+                   help="also score each candidate by the distance it could cover in its "
+                   "target lane in S seconds after the horizon, up to the lane's nearest "
+                   "lead (default 0: progress within the horizon only)")
     p.add_argument("--lateral-noise", type=float_in(0.0, 100.0, lo_open=True), default=None,
                    help="the tracker's process noise across the road [m^2/s^3] (default: "
                    "the same as along it, 0.5)")
+    p.add_argument("--forecast-model", default="mixture", choices=("mixture", "lane_keep",
+                                                                     "quantile"),
+                   help="error model of a fitted forecast: mixture (lateral lane-change "
+                   "mode moment-matched, default), lane_keep (lane keeping only: lane "
+                   "changes are left to the hull's level) or quantile")
     p.add_argument("--braking-forecast", action="store_true",
                    help="forecast a track braking harder than 2 m/s^2 at its estimated "
                    "deceleration down to standstill, not at constant velocity")
@@ -162,12 +171,14 @@ def _base_config(args: argparse.Namespace, scenario: str = "cruise"):
                           risk_allocation=args.risk_allocation,
                           hard_horizon_s=args.hard_horizon,
                           ignore_unavoidable_beside=args.ignore_beside,
-                          contingency_s=args.contingency)
+                          contingency_s=args.contingency,
+                          lane_value_s=args.lane_value)
     except ValueError as exc:
         raise CommandError(str(exc)) from None
     tracker = replace(base.tracker, forecast=_forecast(args.forecast, scenario),
                       lateral_noise=args.lateral_noise,
-                      braking_forecast=args.braking_forecast)
+                      braking_forecast=args.braking_forecast,
+                      forecast_model=args.forecast_model)
     try:
         return replace(base, env=env, faults=faults, perception=args.perception,
                        planner=planner, detector=detector, scenario=scenario, tracker=tracker,

@@ -11,6 +11,7 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
+from sim_harness.forecast_model import MODELS as FORECAST_MODELS
 from sim_harness.forecast_model import ForecastFit
 from uncertain_objects import HullMethod
 
@@ -184,6 +185,10 @@ class TrackerConfig:
         to standstill instead of at constant velocity (the mean only; the covariance is
         the forecast's). A constant-velocity forecast of a lead braking at 7 m/s^2
         tells the planner that comfortable braking leaves room when it does not.
+    forecast_model : the fitted forecast's error model (``mixture``, default: lateral
+        lane-change mode moment-matched; ``lane_keep``: lane keeping only, lane changes
+        left to the hull's level; ``quantile``; :func:`sim_harness.forecast_model.
+        predicted_covariance`). Not used without ``forecast``.
     """
 
     process_noise: float = 0.5
@@ -197,9 +202,11 @@ class TrackerConfig:
     lateral_noise: float | None = None
     maneuver_noise: float | None = 50.0
     braking_forecast: bool = False
+    forecast_model: str = "mixture"
 
     def __post_init__(self) -> None:
         _positive("process_noise", self.process_noise)
+        _choice("forecast_model", self.forecast_model, FORECAST_MODELS)
         if self.lateral_noise is not None:
             _positive("lateral_noise", self.lateral_noise)
         if self.maneuver_noise is not None:
@@ -283,6 +290,13 @@ class PlannerConfig:
         of neighbours under poor perception would otherwise make the ego brake, which
         cannot avoid them; the speed QP then takes its gaps from the leads only (mean
         box in the ego's band).
+    lane_value_s : time beyond the horizon [s] over which a candidate's end lane is
+        valued (0, default: progress within the horizon only). A candidate then scores
+        its progress plus the distance it could still cover in that time in its target
+        lane, at most ``max_speed`` and no further than the lane's nearest predicted
+        lead ahead reaches (:meth:`sim_harness.planner.Planner.lane_values`): without
+        it a lane change that pays off only after the horizon, such as moving out from
+        behind a slow lead at the same speed, is never chosen.
     """
 
     hull: str = "joint"
@@ -306,9 +320,12 @@ class PlannerConfig:
     far_conflict_cost: float = 10.0
     ignore_unavoidable_beside: bool = False
     contingency_s: float | None = None
+    lane_value_s: float = 0.0
 
     def __post_init__(self) -> None:
         _choice("hull", self.hull, HULL_METHODS)
+        if not (np.isfinite(self.lane_value_s) and self.lane_value_s >= 0):
+            raise ValueError(f"lane_value_s must be finite and >= 0, got {self.lane_value_s!r}")
         if self.contingency_s is not None:
             _positive("contingency_s", self.contingency_s)
             if self.contingency_s > self.horizon_s:

@@ -186,7 +186,8 @@ def run_episode(cfg: SimConfig, seed: int, record: bool = False,
             t = clock()
             preds = predict_tracks(tracks, times, cfg.tracker.noise,
                                    origin=scene.ego[:2], forecast=cfg.tracker.forecast,
-                                   braking=cfg.tracker.braking_forecast)
+                                   braking=cfg.tracker.braking_forecast,
+                                   model=cfg.tracker.forecast_model)
             timings["prediction"] += clock() - t
             t = clock()
             plan = planner.plan(scene.ego, scene.ego_length, scene.ego_width, scene.lanes_y,

@@ -50,7 +50,7 @@ def braking_displacement(v: np.ndarray, a: np.ndarray, t: float) -> np.ndarray:
 
 def predict_tracks(tracks: Tracks, times: np.ndarray, process_noise,
                    origin=(0.0, 0.0), forecast: ForecastFit | None = None,
-                   braking: bool = False) -> list[UncertainBoxes]:
+                   braking: bool = False, model: str = "mixture") -> list[UncertainBoxes]:
     """Each track's box at ``times`` [s] from now: a list over the times of
     UncertainBoxes (road frame, ``ids`` the track ids, ``origin`` the sensor's position).
 
@@ -62,6 +62,8 @@ def predict_tracks(tracks: Tracks, times: np.ndarray, process_noise,
     forecast : a fitted forecast (None: the tracker's white-noise model).
     braking : extrapolate the tracks' braking (``Tracks.accel``) in the mean along the
         road (:func:`braking_displacement`); the covariance is unchanged.
+    model : the fitted forecast's error model (:data:`sim_harness.forecast_model.
+        MODELS`, :func:`~sim_harness.forecast_model.predicted_covariance`).
     """
     boxes = tracks.boxes(origin=origin)
     times = np.asarray(times, dtype=np.float64)
@@ -70,7 +72,7 @@ def predict_tracks(tracks: Tracks, times: np.ndarray, process_noise,
     if forecast is None:
         out = [predict(boxes, tracks.P, float(t), process_noise) for t in times]
         return [_braking(b, tracks, float(t)) for b, t in zip(out, times)] if braking else out
-    extra = predicted_covariance(forecast, times)  # (T, 2, 2), road frame
+    extra = predicted_covariance(forecast, times, model)  # (T, 2, 2), road frame
     vel = np.asarray(tracks.x[:, 2:4], dtype=np.float64)
     P = np.asarray(tracks.P, dtype=np.float64)
     out = []

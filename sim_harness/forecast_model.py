@@ -102,7 +102,7 @@ def mixture(fit: ForecastFit, times) -> tuple[np.ndarray, np.ndarray]:
     return np.stack([1.0 - share, share], -1), np.stack([keep_var, change_var], -1)
 
 
-MODELS = ("mixture", "quantile")
+MODELS = ("mixture", "quantile", "lane_keep")
 
 
 def predicted_covariance(fit: ForecastFit, times, model: str = "mixture") -> np.ndarray:
@@ -111,7 +111,11 @@ def predicted_covariance(fit: ForecastFit, times, model: str = "mixture") -> np.
     ``mixture``: longitudinal ``q_lon tau^3 / 3``, lateral the moment-matched mixture
     of :func:`mixture`. ``quantile``: per horizon step, the Gaussian whose 95 % interval
     is the fitted 95th percentile on each axis (``p95 / 1.96``; interpolated in tau),
-    a per-step calibration of the same errors. Add the track's own propagated
+    a per-step calibration of the same errors. ``lane_keep``: the mixture's
+    lane-keeping mode alone (``q_lat tau^3 / 3`` across the road): lane changes, a few
+    per cent of the windows, are left to the hull's level (a conformal level fitted on
+    all forecasts, lane changes included, charges them to its miss budget) instead of
+    widening every forecast to their second moment. Add the track's own propagated
     covariance for a track forecast.
     """
     t = as_times(times)
@@ -120,6 +124,9 @@ def predicted_covariance(fit: ForecastFit, times, model: str = "mixture") -> np.
         w, v = mixture(fit, t)
         cov[:, 0, 0] = fit.q_lon * t ** 3 / 3.0
         cov[:, 1, 1] = np.sum(w * v, axis=-1)
+    elif model == "lane_keep":
+        cov[:, 0, 0] = fit.q_lon * t ** 3 / 3.0
+        cov[:, 1, 1] = fit.q_lat * t ** 3 / 3.0
     elif model == "quantile":
         cov[:, 0, 0] = (interp_steps(fit, fit.lon_p95, t) / Z95) ** 2
         cov[:, 1, 1] = (interp_steps(fit, fit.lat_p95, t) / Z95) ** 2

@@ -121,7 +121,8 @@ def forecast_pairs(cfg: SimConfig, seeds) -> ForecastPairs:
                         preds = predict_tracks(tracks, times, cfg.tracker.noise,
                                                origin=scene.ego[:2],
                                                forecast=cfg.tracker.forecast,
-                                               braking=cfg.tracker.braking_forecast)
+                                               braking=cfg.tracker.braking_forecast,
+                                               model=cfg.tracker.forecast_model)
                         made.append((step, scene.ego[:2].copy(), preds,
                                      np.asarray(tracks.truth)))
                 if adapter.done:

@@ -352,6 +352,9 @@ class Planner:
             progress = own.states[:, -1, 0] - ego[0]
         score = progress - LANE_CHANGE_COST * (lane_idx[safe] != cur) \
             - self.cfg.far_conflict_cost * conflicts[safe, self.n_hard:].sum(axis=1)
+        if self.cfg.lane_value_s > 0:
+            score = score + self.lane_values(ego[0] + progress, lane_idx[safe], lanes_y,
+                                             predictions, ego_length)
         risk = np.full(ro.states.shape[0], np.nan)
         if self.cfg.risk_top_k > 0 and near:
             # The best few safe candidates are also scored by the union bound on their
@@ -386,6 +389,31 @@ class Planner:
         return Plan(chosen.controls[pick], chosen.states[pick], int(lane_idx[best]), kind,
                     blocked, blocked_true, hulls_now, hulls_end, float(risk[best]), ro.states,
                     conflicts, best)
+
+    def lane_values(self, x_end: np.ndarray, lanes: np.ndarray, lanes_y: np.ndarray,
+                    predictions: list[UncertainBoxes], ego_length: float) -> np.ndarray:
+        """Distance (C,) each candidate could still cover in ``lane_value_s`` after the
+        horizon in its target lane [m].
+
+        The ego would drive at ``max_speed`` but no further than the lane's nearest
+        lead ahead of the candidate's end position reaches: its predicted mean box at
+        the horizon's end (within half a lane of the lane centre) moving on at its mean
+        forecast speed over the horizon. ``x_end``: the candidates' centres at the
+        horizon's end (C,) [m]; ``lanes``: their target lanes (C,).
+        """
+        t2 = self.cfg.lane_value_s
+        free = np.full(x_end.shape, self.cfg.max_speed * t2)
+        if not len(predictions[-1]):
+            return free
+        half = 0.5 * float(np.min(np.abs(np.diff(lanes_y)))) if lanes_y.size > 1 else 2.0
+        end, start = predictions[-1], predictions[0]
+        v = np.maximum((end.mean[:, 0] - start.mean[:, 0]) / self.cfg.horizon_s, 0.0)
+        rear = end.mean[:, 0] - 0.5 * end.length  # (N,)
+        in_lane = np.abs(end.mean[None, :, 1] - lanes_y[lanes][:, None]) < half  # (C, N)
+        gap = rear[None, :] - (x_end[:, None] + 0.5 * ego_length)
+        ahead = in_lane & (end.mean[None, :, 0] > x_end[:, None])
+        reach = np.where(ahead, np.maximum(gap, 0.0) + v[None, :] * t2, np.inf)
+        return np.minimum(free, reach.min(axis=1))
 
     def _risk(self, states: np.ndarray, length: float, width: float,
               predictions: list[UncertainBoxes]) -> float:

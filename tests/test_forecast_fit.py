@@ -139,6 +139,13 @@ def test_predicted_covariance_and_mixture_from_a_fit():
     h = ff.mixture_half_width(fit, taus)
     inside = (w * erf(h[:, None] / np.sqrt(2 * v))).sum(axis=1)
     assert inside == pytest.approx(0.95, abs=1e-9)
+    # lane keeping alone: the keep mode across the road, the same along it; narrower
+    # than the mixture wherever the fit saw lane changes
+    kc = ff.predicted_covariance(fit, taus, model="lane_keep")
+    assert kc[:, 1, 1] == pytest.approx(fit.q_lat * taus ** 3 / 3)
+    assert kc[:, 0, 0] == pytest.approx(cov[:, 0, 0])
+    changes = np.array(fit.lane_change_share) > 0
+    assert changes[-1] and np.all(kc[changes, 1, 1] < cov[changes, 1, 1])
     with pytest.raises(ValueError, match="mixture, quantile"):
         ff.predicted_covariance(fit, taus, model="gauss")
     with pytest.raises(ValueError, match="times"):

@@ -256,3 +256,48 @@ def test_contingency_qp_gaps_come_from_the_committed_steps_only():
     assert np.all(g_plain < NO_GAP)  # the car bounds every step
     np.testing.assert_array_equal(g_cont[:cont.commit], g_plain[:cont.commit])
     assert np.all(g_cont[cont.commit:] == NO_GAP)
+
+
+def test_lane_value_moves_out_from_behind_a_slow_lead():
+    # A lead 17 m ahead at the ego's 10 m/s, a car at the same speed 15 m ahead in the
+    # right lane, the left lane free. Faster candidates close in on the lead before they
+    # leave its lane, so within the horizon keeping the lane makes as much progress as
+    # changing at the same speed: without a value for the end lane the ego stays; with
+    # it, the free left lane is worth more than both.
+    env = EnvConfig()
+    ego = np.array([0.0, -4.0, 0.0, 10.0])
+    xy = np.array([[17.0, -4.0], [15.0, -8.0]])
+    vel = np.array([[10.0, 0.0], [10.0, 0.0]])
+    myopic = Planner(PlannerConfig(hull="joint", p=0.95), env)
+    preds = _predictions(myopic, xy, vel, std=0.2)
+    assert myopic.plan(ego, 5.0, 2.0, LANES, preds).lane == 1
+    valued = Planner(PlannerConfig(hull="joint", p=0.95, lane_value_s=3.0), env)
+    assert valued.plan(ego, 5.0, 2.0, LANES, preds).lane == 0
+
+
+def test_lane_values_follow_the_nearest_lead_ahead():
+    planner = Planner(PlannerConfig(hull="median", lane_value_s=2.0, max_speed=30.0),
+                      EnvConfig())
+    xy = np.array([[60.0, -4.0], [40.0, -4.0], [10.0, 0.0], [-5.0, -8.0]])
+    vel = np.array([[20.0, 0.0], [5.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
+    preds = _predictions(planner, xy, vel)
+    t = planner.cfg.horizon_s
+    x_end = np.array([20.0, 20.0, 20.0, 60.0])
+    v = planner.lane_values(x_end, np.array([1, 0, 2, 1]), LANES, preds, 5.0)
+    # lane 1: the 5 m/s car is the nearest lead (its rear at 40 + 5 t - 2.5, the ego's
+    # front at 22.5), reached at 5 m/s; lane 0: the stopped car is behind the end
+    # position, so the lane is free (30 m/s for 2 s); lane 2: only a car behind; the
+    # last candidate ends ahead of both lane-1 cars' ends but behind the 20 m/s one's
+    # (60 + 20 t), which it follows at 20 m/s
+    want = [40.0 + 5.0 * t - 2.5 - 22.5 + 5.0 * 2.0, 60.0, 60.0,
+            min(60.0, 60.0 + 20.0 * t - 2.5 - 62.5 + 20.0 * 2.0)]
+    np.testing.assert_allclose(v, want)
+    # a lead already overlapping the end position counts as a gap of 0
+    v = planner.lane_values(np.array([39.0 + 5.0 * t]), np.array([1]), LANES, preds, 5.0)
+    np.testing.assert_allclose(v, [5.0 * 2.0])
+
+
+@pytest.mark.parametrize("bad", [-1.0, float("nan"), float("inf")])
+def test_lane_value_must_be_finite_and_not_negative(bad):
+    with pytest.raises(ValueError, match="lane_value_s"):
+        PlannerConfig(lane_value_s=bad)

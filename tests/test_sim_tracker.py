@@ -310,3 +310,9 @@ def test_braking_forecast_moves_only_braking_means():
     for b, c in zip(br, cv):
         np.testing.assert_array_equal(b.cov, c.cov)
         np.testing.assert_array_equal(b.mean[:, 1:], c.mean[:, 1:])
+
+
+def test_tracker_config_refuses_an_unknown_forecast_model():
+    assert TrackerConfig(forecast_model="lane_keep").forecast_model == "lane_keep"
+    with pytest.raises(ValueError, match="forecast_model"):
+        TrackerConfig(forecast_model="lanekeep")
