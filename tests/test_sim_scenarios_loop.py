@@ -172,6 +172,10 @@ def test_cli_scene_defaults_to_the_scenarios_and_options_override():
     for bad in ("0.2", "0.5", "4"):
         with pytest.raises(CommandError, match="contingency_s"):
             _base_config(_args("--contingency", bad), "cruise")
+    # the lane value and the forecast's error model reach the planner and the tracker
+    assert cruise.planner.lane_value_s == 0.0 and cruise.tracker.forecast_model == "mixture"
+    given = _base_config(_args("--lane-value", "3", "--forecast-model", "lane_keep"), "cruise")
+    assert given.planner.lane_value_s == 3.0 and given.tracker.forecast_model == "lane_keep"
 
 
 def _row(scenario, hull, seed, distance, pairs, missed, alarms, events=0, hits=0,
