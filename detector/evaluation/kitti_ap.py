@@ -58,8 +58,8 @@ from detector.kitti import (
     read_labels,
 )
 
-__all__ = ["N_SAMPLE_PTS", "evaluate", "evaluate_folder", "format_table", "camera_bev_boxes",
-           "recall_thresholds", "interpolated_ap"]
+__all__ = ["N_SAMPLE_PTS", "evaluate", "evaluate_folder", "read_folder", "format_table",
+           "camera_bev_boxes", "recall_thresholds", "interpolated_ap"]
 
 log = logging.getLogger(__name__)
 
@@ -390,6 +390,15 @@ def evaluate_folder(data_root, pred_dir, split: str = "val",
         score). A missing file means no detections in that frame (logged).
     split : image set to evaluate.
     """
+    gt, dt, calibs = read_folder(data_root, pred_dir, split, classes)
+    return evaluate(gt, dt, calibs, classes)
+
+
+def read_folder(data_root, pred_dir, split: str = "val",
+                classes: Sequence[str] = ("Car", "Pedestrian", "Cyclist")
+                ) -> tuple[list, list, list]:
+    """The labels, predictions and calibrations per frame of :func:`evaluate_folder`
+    (its warnings included), for :func:`evaluate` or a bootstrap over frames."""
     root, pred = Path(data_root), Path(pred_dir)
     if not pred.is_dir():
         raise FileNotFoundError(f"prediction folder not found: {pred}")
@@ -409,7 +418,7 @@ def evaluate_folder(data_root, pred_dir, split: str = "val",
                     "detections), e.g. %s", len(missing), len(ids), pred, missing[0])
     for text in few_label_warnings(gt, calibs, classes):
         log.warning("%s", text)
-    return evaluate(gt, dt, calibs, classes)
+    return gt, dt, calibs
 
 
 def few_label_warnings(gt: Sequence[Sequence[Object3D]], calibs=None,
