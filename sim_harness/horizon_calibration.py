@@ -39,9 +39,12 @@ from sim_harness.tracker import Tracker
 from uncertain_objects import Calibrator, UncertainBoxes, confidence_hulls
 from uncertain_objects.stats import wilson
 
-#: Held-out episodes the horizon calibration drives (detector perception: fewer, its
-#: frames cost about a second each), each this long whatever the setting's episodes are.
-FIT_EPISODES = {"noise": 3, "detector": 1}
+#: Held-out episodes the horizon calibration drives, each this long whatever the
+#: setting's episodes are. Detector perception: 8 (about 25 s each on 2 cores); in
+#: `cruise` its calibrated hulls held 0.70-0.89 per step on 4 other episodes when
+#: fitted on 1, 0.88-0.91 on 4, 0.90-0.94 on 8 (nominal 0.95): one episode's pairs
+#: share vehicles and scenes, so few episodes are few independent draws.
+FIT_EPISODES = {"noise": 3, "detector": 8}
 FIT_DURATION_S = 30.0
 
 
