@@ -40,11 +40,12 @@ from uncertain_objects import Calibrator, UncertainBoxes, confidence_hulls
 from uncertain_objects.stats import wilson
 
 #: Held-out episodes the horizon calibration drives, each this long whatever the
-#: setting's episodes are. Detector perception: 8 (about 25 s each on 2 cores); in
+#: setting's episodes are. Detector perception: 16 (about 25 s each on 2 cores); in
 #: `cruise` its calibrated hulls held 0.70-0.89 per step on 4 other episodes when
-#: fitted on 1, 0.88-0.91 on 4, 0.90-0.94 on 8 (nominal 0.95): one episode's pairs
-#: share vehicles and scenes, so few episodes are few independent draws.
-FIT_EPISODES = {"noise": 3, "detector": 8}
+#: fitted on 1, 0.88-0.91 on 4, and on 8 others 0.90-0.94 fitted on 8, 0.925-0.944
+#: on 16 (nominal 0.95): one episode's pairs share vehicles and scenes, so few
+#: episodes are few independent draws.
+FIT_EPISODES = {"noise": 3, "detector": 16}
 FIT_DURATION_S = 30.0
 
 
