@@ -34,18 +34,21 @@ def test_perfect_detections_have_a_point_interval():
 def test_interval_holds_the_estimate_and_narrows_as_frames_grow():
     gt, dt = half_found(80)
     point = evaluate(gt, dt, classes=("Car",))["Car"]["moderate"]["ap40"]
-    small = bootstrap_ap(gt, dt, None, reps=300, seed=1, classes=("Car",))
+    small = bootstrap_ap(gt, dt, None, reps=1000, seed=1, classes=("Car",))
     lo, hi = small["Car"]["moderate"]["ap40"]
     assert lo < point < hi and hi - lo > 5.0  # half the cars missed: a wide interval
     # the same frames four times over: the AP is the same, its spread about half
-    big = bootstrap_ap(gt * 4, dt * 4, None, reps=300, seed=1, classes=("Car",))
+    big = bootstrap_ap(gt * 4, dt * 4, None, reps=1000, seed=1, classes=("Car",))
     assert evaluate(gt * 4, dt * 4, classes=("Car",))["Car"]["moderate"]["ap40"] == \
         pytest.approx(point, abs=1.0)
     ratio = small["Car"]["moderate"]["ap40_sd"] / big["Car"]["moderate"]["ap40_sd"]
-    # sd estimates from 300 redraws have a relative error of about 4 % each
-    assert 1.6 < ratio < 2.5
+    # the spread of a mean-like statistic falls as 1 / sqrt(frames): sqrt(4) = 2. An sd
+    # estimated from R = 1000 redraws has a relative error of about 1 / sqrt(2 R) = 2.2 %,
+    # the ratio of two about 3.2 %: 3 of those either side. A bootstrap that redrew a
+    # fixed number of frames, or none, gives 1 or no spread.
+    assert 2.0 * (1 - 3 * 0.032) < ratio < 2.0 * (1 + 3 * 0.032)
     # seeded: the same redraws give the same interval
-    again = bootstrap_ap(gt, dt, None, reps=300, seed=1, classes=("Car",))
+    again = bootstrap_ap(gt, dt, None, reps=1000, seed=1, classes=("Car",))
     assert again["Car"]["moderate"] == small["Car"]["moderate"]
 
 
