@@ -109,6 +109,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    metavar="S", help="check each candidate as driven for S seconds, then "
                    "braking at full deceleration, and score it by its own progress "
                    "(contingency checks; default: check it as planned over the horizon)")
+    p.add_argument("--brake-max", type=float_in(0.0, 8.0, lo_open=True), default=5.0,
+                   metavar="A", help="the planner's full deceleration [m/s^2] (hard stops, "
+                   "contingency fallbacks, emergencies; at most the actuator's 8; default 5)")
+    p.add_argument("--forward-only", action="store_true",
+                   help="clip each object's later hulls to ahead of the rear of its hull "
+                   "now (vehicles never reverse)")
     p.add_argument("--lane-value", type=float_in(0.0, 60.0), default=0.0, metavar="S",
                    help="also score each candidate by the distance it could cover in its "
                    "target lane in S seconds after the horizon, up to the lane's nearest "
@@ -121,6 +127,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="error model of a fitted forecast: mixture (lateral lane-change "
                    "mode moment-matched, default), lane_keep (lane keeping only: lane "
                    "changes are left to the hull's level) or quantile")
+    p.add_argument("--lane-forecast", action="store_true",
+                   help="the forecast's lateral mean stops at the lane centre a track "
+                   "moves towards")
     p.add_argument("--braking-forecast", action="store_true",
                    help="forecast a track braking harder than 2 m/s^2 at its estimated "
                    "deceleration down to standstill, not at constant velocity")
@@ -171,13 +180,15 @@ def _base_config(args: argparse.Namespace, scenario: str = "cruise"):
                           risk_allocation=args.risk_allocation,
                           hard_horizon_s=args.hard_horizon,
                           ignore_unavoidable_beside=args.ignore_beside,
-                          contingency_s=args.contingency,
+                          contingency_s=args.contingency, brake_max=args.brake_max,
+                          forward_only=args.forward_only,
                           lane_value_s=args.lane_value)
     except ValueError as exc:
         raise CommandError(str(exc)) from None
     tracker = replace(base.tracker, forecast=_forecast(args.forecast, scenario),
                       lateral_noise=args.lateral_noise,
                       braking_forecast=args.braking_forecast,
+                      lane_forecast=args.lane_forecast,
                       forecast_model=args.forecast_model)
     try:
         return replace(base, env=env, faults=faults, perception=args.perception,

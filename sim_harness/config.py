@@ -17,6 +17,10 @@ from uncertain_objects import HullMethod
 
 ENV_IDS = ("highway-fast-v0", "highway-v0")
 PERCEPTION_MODES = ("oracle", "noise", "detector")
+#: The ego's actuator limits [m/s^2]: emergency braking about 0.8 g (a passenger car on
+#: dry asphalt, as hard as the scripted leads brake) and highway-env's default +5. The
+#: planner brakes at most ``PlannerConfig.brake_max`` of it.
+ACCEL_RANGE = (-8.0, 5.0)
 VEHICLE_SIZES = ("highway-env", "kitti")
 #: KITTI car sizes (length, width) [m]: mean, std, lower and upper clip, as in the
 #: synthetic data the detector trained on (detector.synth.layout).
@@ -179,12 +183,24 @@ class TrackerConfig:
         ``confirm_hits`` more: the planner loses the lead while it brakes. Its price:
         under-reported noise (miscalibration 2) lets outliers that the gate would drop
         pull the velocity (docs/design.md, "tracker").
+    initiation_speed_std : along-road speed std [m/s] of the two-point initiation
+        pass (None: off; :func:`sim_harness.tracker.tracker_step`): a track born last
+        frame that no detection fits within the gate of its birth prior (the ego's
+        velocity, ``birth_speed_std``) is offered the detections left over as if its
+        speed were unknown within this std, and takes the two positions' difference as
+        its velocity. Without it a stopped car seen from 25 m/s falls 5 m outside its
+        predicted position one frame after birth, is born again every frame and is
+        never confirmed.
     braking_forecast : forecast a track that brakes harder than
         :data:`sim_harness.forecast.BRAKING_THRESHOLD` (its smoothed acceleration
         estimate, :func:`sim_harness.tracker.update_accel`) at that deceleration down
         to standstill instead of at constant velocity (the mean only; the covariance is
         the forecast's). A constant-velocity forecast of a lead braking at 7 m/s^2
         tells the planner that comfortable braking leaves room when it does not.
+    lane_forecast : the forecast's lateral mean stops at the lane centre a track moves
+        towards (:func:`sim_harness.forecast.lane_bound`) instead of crossing it at
+        constant lateral velocity: a car ending its lane change is not forecast into
+        the lane beyond.
     forecast_model : the fitted forecast's error model (``mixture``, default: lateral
         lane-change mode moment-matched; ``lane_keep``: lane keeping only, lane changes
         left to the hull's level; ``quantile``; :func:`sim_harness.forecast_model.
@@ -202,6 +218,8 @@ class TrackerConfig:
     lateral_noise: float | None = None
     maneuver_noise: float | None = 50.0
     braking_forecast: bool = False
+    initiation_speed_std: float | None = 20.0
+    lane_forecast: bool = False
     forecast_model: str = "mixture"
 
     def __post_init__(self) -> None:
@@ -211,6 +229,8 @@ class TrackerConfig:
             _positive("lateral_noise", self.lateral_noise)
         if self.maneuver_noise is not None:
             _positive("maneuver_noise", self.maneuver_noise)
+        if self.initiation_speed_std is not None:
+            _positive("initiation_speed_std", self.initiation_speed_std)
         if self.forecast is not None and not isinstance(self.forecast, ForecastFit):
             raise ValueError(f"forecast must be a ForecastFit or None, got "
                              f"{type(self.forecast).__name__}")
@@ -290,6 +310,10 @@ class PlannerConfig:
         of neighbours under poor perception would otherwise make the ego brake, which
         cannot avoid them; the speed QP then takes its gaps from the leads only (mean
         box in the ego's band).
+    forward_only : clip each object's hulls at later check times to the half-plane
+        ahead of the rear of its hull now (:func:`sim_harness.planner.forward_only`):
+        vehicles never reverse, so the clip keeps the plan's union bound and removes
+        the backward tail of a stopped car's forecast hull.
     lane_value_s : time beyond the horizon [s] over which a candidate's end lane is
         valued (0, default: progress within the horizon only). A candidate then scores
         its progress plus the distance it could still cover in that time in its target
@@ -321,6 +345,7 @@ class PlannerConfig:
     ignore_unavoidable_beside: bool = False
     contingency_s: float | None = None
     lane_value_s: float = 0.0
+    forward_only: bool = False
 
     def __post_init__(self) -> None:
         _choice("hull", self.hull, HULL_METHODS)
@@ -337,6 +362,9 @@ class PlannerConfig:
         for name in ("horizon_s", "check_dt", "max_speed", "accel_max", "brake_comfort",
                      "brake_max"):
             _positive(name, getattr(self, name))
+        if self.brake_max > -ACCEL_RANGE[0] or self.brake_max < self.brake_comfort:
+            raise ValueError(f"brake_max must lie in [brake_comfort {self.brake_comfort:g}, "
+                             f"{-ACCEL_RANGE[0]:g}] (the actuator's), got {self.brake_max!r}")
         if self.hard_horizon_s is not None:
             _positive("hard_horizon_s", self.hard_horizon_s)
         if not (self.far_conflict_cost >= 0):

@@ -16,14 +16,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim_harness.config import EnvConfig
+from sim_harness.config import ACCEL_RANGE, EnvConfig
 
 #: Sign flips of the reflection on the parameter vector [x, y, log l, log w, sin 2phi, cos 2phi].
 PARAM_SIGNS = np.array([1.0, -1.0, 1.0, 1.0, -1.0, 1.0])
 #: Sign flips on a tracker state [x, y, vx, vy].
 STATE_SIGNS = np.array([1.0, -1.0, 1.0, -1.0])
 
-ACCEL_RANGE = (-5.0, 5.0)  # highway-env ContinuousAction default [m/s^2]
 STEERING_RANGE = (-np.pi / 4, np.pi / 4)  # [rad]
 SPEED_RANGE = (0.0, 40.0)  # the ego never reverses [m/s]
 
@@ -94,6 +93,19 @@ class Scene:
     def ego_lane(self) -> int:
         """Index of the lane whose centre is nearest the ego."""
         return int(np.argmin(np.abs(self.lanes_y - self.ego[1])))
+
+
+def no_reversing(vehicles) -> None:
+    """Stop vehicles that highway-env drove backwards (in place).
+
+    highway-env lets a vehicle's speed fall to ``Vehicle.MIN_SPEED`` (-40 m/s): an IDM
+    car that brakes hard behind a stopped one keeps braking through zero and reverses
+    into whoever stopped behind it. On a highway nobody reverses, so a negative speed
+    is set to 0 after every policy step (the ego's own speed range starts at 0).
+    """
+    for v in vehicles:
+        if v.speed < 0.0:
+            v.speed = 0.0
 
 
 class HighwayAdapter:
@@ -210,6 +222,7 @@ class HighwayAdapter:
                 _to_unit(-action[1], STEERING_RANGE),  # the reflection flips steering
             ], dtype=np.float64)
         _, _, self.terminated, self.truncated, _ = self.env.step(env_action)
+        no_reversing(self.road.vehicles)
         return self.scene()
 
     @property

@@ -187,7 +187,9 @@ def run_episode(cfg: SimConfig, seed: int, record: bool = False,
             preds = predict_tracks(tracks, times, cfg.tracker.noise,
                                    origin=scene.ego[:2], forecast=cfg.tracker.forecast,
                                    braking=cfg.tracker.braking_forecast,
-                                   model=cfg.tracker.forecast_model)
+                                   model=cfg.tracker.forecast_model,
+                                   lanes_y=scene.lanes_y if cfg.tracker.lane_forecast
+                                   else None)
             timings["prediction"] += clock() - t
             t = clock()
             plan = planner.plan(scene.ego, scene.ego_length, scene.ego_width, scene.lanes_y,

@@ -50,7 +50,8 @@ def braking_displacement(v: np.ndarray, a: np.ndarray, t: float) -> np.ndarray:
 
 def predict_tracks(tracks: Tracks, times: np.ndarray, process_noise,
                    origin=(0.0, 0.0), forecast: ForecastFit | None = None,
-                   braking: bool = False, model: str = "mixture") -> list[UncertainBoxes]:
+                   braking: bool = False, model: str = "mixture",
+                   lanes_y: np.ndarray | None = None) -> list[UncertainBoxes]:
     """Each track's box at ``times`` [s] from now: a list over the times of
     UncertainBoxes (road frame, ``ids`` the track ids, ``origin`` the sensor's position).
 
@@ -64,6 +65,9 @@ def predict_tracks(tracks: Tracks, times: np.ndarray, process_noise,
         road (:func:`braking_displacement`); the covariance is unchanged.
     model : the fitted forecast's error model (:data:`sim_harness.forecast_model.
         MODELS`, :func:`~sim_harness.forecast_model.predicted_covariance`).
+    lanes_y : lane centres (L,) [m]: the lateral mean stops at the lane centre a track
+        moves towards (:func:`lane_bound`; the covariance is unchanged); None: constant
+        lateral velocity.
     """
     boxes = tracks.boxes(origin=origin)
     times = np.asarray(times, dtype=np.float64)
@@ -71,7 +75,9 @@ def predict_tracks(tracks: Tracks, times: np.ndarray, process_noise,
         return [boxes for _ in times]
     if forecast is None:
         out = [predict(boxes, tracks.P, float(t), process_noise) for t in times]
-        return [_braking(b, tracks, float(t)) for b, t in zip(out, times)] if braking else out
+        if braking:
+            out = [_braking(b, tracks, float(t)) for b, t in zip(out, times)]
+        return out if lanes_y is None else _in_lanes(out, tracks, lanes_y)
     extra = predicted_covariance(forecast, times, model)  # (T, 2, 2), road frame
     vel = np.asarray(tracks.x[:, 2:4], dtype=np.float64)
     P = np.asarray(tracks.P, dtype=np.float64)
@@ -86,7 +92,44 @@ def predict_tracks(tracks: Tracks, times: np.ndarray, process_noise,
         out.append(boxes.replace_arrays(mean=mean, cov=cov, var_epistemic=None,
                                         var_aleatoric=None, velocity=vel,
                                         velocity_cov=P_t[:, 2:, 2:]))
-    return out
+    return out if lanes_y is None else _in_lanes(out, tracks, lanes_y)
+
+
+#: Lateral offset from a lane centre [m] within which a track counts as on it: it then
+#: moves towards the next centre in the direction of its lateral velocity.
+ON_CENTRE = 0.2
+
+
+def lane_bound(y: np.ndarray, vy: np.ndarray, lanes_y: np.ndarray) -> np.ndarray:
+    """The lateral position [m] each track's forecast stops at: the first lane centre
+    beyond its position ``y`` (more than :data:`ON_CENTRE` away) in the direction of its
+    lateral velocity ``vy``, or the outermost centre when there is none (nobody leaves
+    the road); its own position when ``vy`` is 0.
+
+    >>> lane_bound(np.array([-6.1, -6.1, -7.9, 0.1]), np.array([-1.0, 1.0, -0.3, 0.0]),
+    ...            np.array([0.0, -4.0, -8.0])).tolist()
+    [-8.0, -4.0, -8.0, 0.1]
+    """
+    c = np.sort(np.asarray(lanes_y, dtype=np.float64))
+    y = np.asarray(y, dtype=np.float64)[:, None]
+    up = np.where(c[None, :] > y + ON_CENTRE, c[None, :], np.inf).min(axis=1)
+    down = np.where(c[None, :] < y - ON_CENTRE, c[None, :], -np.inf).max(axis=1)
+    up = np.where(np.isfinite(up), up, c[-1])
+    down = np.where(np.isfinite(down), down, c[0])
+    return np.where(vy > 0, up, np.where(vy < 0, down, y[:, 0]))
+
+
+def _in_lanes(out: list[UncertainBoxes], tracks: Tracks, lanes_y) -> list[UncertainBoxes]:
+    """Predicted boxes whose lateral mean goes no further than :func:`lane_bound`."""
+    y0, vy = tracks.x[:, 1], tracks.x[:, 3]
+    b = lane_bound(y0, vy, lanes_y)
+    res = []
+    for box in out:
+        mean = box.mean.copy()
+        mean[:, 1] = np.where(vy > 0, np.minimum(mean[:, 1], b),
+                              np.where(vy < 0, np.maximum(mean[:, 1], b), mean[:, 1]))
+        res.append(box.replace_arrays(mean=mean))
+    return res
 
 
 def _braking(b: UncertainBoxes, tracks: Tracks, t: float) -> UncertainBoxes:

@@ -17,7 +17,8 @@ frames), for up to ``max_objects`` confirmed tracks, nearest first:
 
 Empty slots are zeros. The action
 is highway-env's ContinuousAction in the road frame of docs/design.md: [acceleration, steering] in
-[-1, 1], mapped to [-5, 5] m/s^2 and [-pi/4, pi/4] rad (positive steering turns left).
+[-1, 1], mapped piecewise linearly to [-8, 5] m/s^2 (0 coasts) and [-pi/4, pi/4] rad
+(positive steering turns left).
 Registration happens only in :func:`register_envs` (idempotent); importing this module
 has no side effects.
 """
@@ -106,7 +107,7 @@ def _make_class():
 
         def step(self, action):
             a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
-            accel = np.interp(a[0], [-1, 1], ACCEL_RANGE)
+            accel = np.interp(a[0], [-1, 0, 1], [ACCEL_RANGE[0], 0.0, ACCEL_RANGE[1]])  # 0: coast
             steer = np.interp(a[1], [-1, 1], STEERING_RANGE)
             x0 = self._scene.ego[0]
             self._scene = self._adapter.step(np.array([accel, steer]))

@@ -126,7 +126,9 @@ def forecast_pairs(cfg: SimConfig, seeds) -> ForecastPairs:
                                                origin=scene.ego[:2],
                                                forecast=cfg.tracker.forecast,
                                                braking=cfg.tracker.braking_forecast,
-                                               model=cfg.tracker.forecast_model)
+                                               model=cfg.tracker.forecast_model,
+                                               lanes_y=scene.lanes_y
+                                               if cfg.tracker.lane_forecast else None)
                         made.append((step, scene.ego[:2].copy(), preds,
                                      np.asarray(tracks.truth)))
                 if adapter.done:

@@ -126,6 +126,10 @@ class Planner:
             self.J, max(1, int(np.ceil(cfg.hard_horizon_s / cfg.check_dt - 1e-9))))
         #: policy steps a candidate is driven before its contingency brakes (None: off)
         self.commit = contingency_steps(cfg, self.dt)
+        #: the lane the last plan drove to (None before the first): candidates pay the
+        #: lane-change cost for leaving it, so a lane change once begun is not undone
+        #: for free at the next plan because the ego has not yet crossed the lane line
+        self.target_lane: int | None = None
 
     @property
     def check_times(self) -> np.ndarray:
@@ -140,8 +144,10 @@ class Planner:
         f = ro.fine
         corners = box_corners(f[..., 0], f[..., 1], f[..., 2], length, width)  # (C, F, 4, 2)
         # The footprint reaches a time headway ahead, so a plan keeps a following gap
-        # and does not close in on a slower vehicle just beyond the horizon.
-        reach = self.cfg.headway_s * f[..., 3:4] * np.stack([np.cos(f[..., 2]),
+        # and does not close in on a slower vehicle just beyond the horizon. With
+        # contingency checks every step of the fallback is checked itself, so only the
+        # last interval reaches ahead, by the distance the fallback still needs to stop.
+        reach = self.reach(f[..., 3])[..., None] * np.stack([np.cos(f[..., 2]),
                                                              np.sin(f[..., 2])], axis=-1)
         ahead = corners[:, :, :2] + reach[:, :, None, :]  # the two front corners, moved
         pts = np.concatenate([corners, ahead], axis=2)  # (C, F, 6, 2)
@@ -150,6 +156,19 @@ class Planner:
         verts, counts = convex_hulls(sets)
         flat = [verts[k, :counts[k]] for k in range(len(counts))]
         return [flat[i * self.J:(i + 1) * self.J] for i in range(c)]
+
+    def reach(self, v: np.ndarray) -> np.ndarray:
+        """How far ahead of its front the checked footprint reaches [m], per fine step of
+        speeds v (C, F) [m/s]: ``headway_s`` times the speed; with contingency checks
+        zero, except in the last check interval, where it is the fallback's stopping
+        distance ``v^2 / (2 brake_max)`` (the fallback has not stopped by the horizon's
+        end when it started fast)."""
+        v = np.maximum(v, 0.0)
+        if self.commit is None:
+            return self.cfg.headway_s * v
+        m = self.check_every * self.env.substeps
+        last = np.arange(v.shape[-1]) >= (self.J - 1) * m
+        return np.where(last, v * v / (2.0 * self.cfg.brake_max), 0.0)
 
     def object_swept(self, hulls: list[Hulls]) -> list[Hulls]:
         """Per check interval j: each object's hulls at j and j + 1 together
@@ -292,6 +311,13 @@ class Planner:
 
     def plan(self, ego: np.ndarray, ego_length: float, ego_width: float, lanes_y: np.ndarray,
              predictions: list[UncertainBoxes], true_corners: np.ndarray | None = None) -> Plan:
+        """:meth:`_plan`, remembering the plan's lane in :attr:`target_lane`."""
+        plan = self._plan(ego, ego_length, ego_width, lanes_y, predictions, true_corners)
+        self.target_lane = int(plan.lane)
+        return plan
+
+    def _plan(self, ego: np.ndarray, ego_length: float, ego_width: float, lanes_y: np.ndarray,
+              predictions: list[UncertainBoxes], true_corners: np.ndarray | None = None) -> Plan:
         """Choose and smooth a trajectory.
 
         Parameters
@@ -312,7 +338,10 @@ class Planner:
         # except now and at the horizon's end, which the metrics score for every track).
         near = self._near(np.stack([b.corners() for b in predictions]), ro)
         ends, mid = self.step_hulls(predictions, near)
-        obstacles = self.object_swept([ends[0][near]] + mid + [ends[1][near]])
+        steps = [ends[0][near]] + mid + [ends[1][near]]
+        if self.cfg.forward_only and near:
+            steps = forward_only(steps)
+        obstacles = self.object_swept(steps)
         mask = None
         if self.cfg.ignore_unavoidable_beside:
             raw, per = self.conflict_hits(ego_polys, obstacles)
@@ -335,9 +364,14 @@ class Planner:
         safe = np.flatnonzero(~blocked)
         if safe.size == 0:
             # No candidate is safe over the whole horizon: drive the one whose first
-            # conflict is latest if that leaves time to replan, else brake hard.
+            # conflict is latest if that leaves time to replan, else brake hard. Among
+            # candidates whose first conflicts fall in the same interval the one that
+            # travels least wins (it meets the conflict slowest): with contingency
+            # checks a comfortable stop and the hard stop often tie, and the comfortable
+            # one, replanned before its fallback begins, would never brake hard.
             first = np.argmax(conflicts, axis=1)
-            best = int(np.argmax(first))
+            travel = ro.states[:, -1, 0] - ego[0]
+            best = int(np.lexsort((travel, -first))[0])
             if first[best] * self.cfg.check_dt >= FALLBACK_MIN_S:
                 return Plan(ro.controls[best], ro.states[best], int(lane_idx[best]),
                             "emergency", blocked, blocked_true, hulls_now, hulls_end,
@@ -350,7 +384,9 @@ class Planner:
             own = rollout(ego, y_ref[safe], v_ref[safe], self.dt, self.env.substeps,
                           length=ego_length)
             progress = own.states[:, -1, 0] - ego[0]
-        score = progress - LANE_CHANGE_COST * (lane_idx[safe] != cur) \
+        held = cur if self.target_lane is None or abs(self.target_lane - cur) > 1 \
+            else self.target_lane
+        score = progress - LANE_CHANGE_COST * (lane_idx[safe] != held) \
             - self.cfg.far_conflict_cost * conflicts[safe, self.n_hard:].sum(axis=1)
         if self.cfg.lane_value_s > 0:
             score = score + self.lane_values(ego[0] + progress, lane_idx[safe], lanes_y,
@@ -498,6 +534,21 @@ class Planner:
         none = Hulls.empty(self.cfg.p, self.cfg.hull)
         return self._brake(ego, length, lanes_y, self.cfg.brake_comfort, "brake", empty,
                            None, none, none, np.zeros((0, self.K + 1, 4)))
+
+
+def forward_only(steps: list[Hulls]) -> list[Hulls]:
+    """Each object's hulls at the check times (the same objects in each), the later
+    ones clipped to the half-plane ahead of where its hull now begins along the road.
+
+    Vehicles on the road never reverse (:func:`sim_harness.env_adapter.no_reversing`),
+    so wherever the hull now holds the footprint, no later footprint lies behind the
+    hull's rear: a clipped hull misses only where the hull itself or the hull now
+    misses, and the hull now is checked too, so the union bound over the plan's steps
+    is the same. What it removes is the backward tail a forecast error model puts on a
+    slow or stopped car (docs/design.md, "forward-only hulls").
+    """
+    rear = steps[0].bounds[0][:, 0]
+    return [steps[0]] + [h.clipped((1.0, 0.0), rear) for h in steps[1:]]
 
 
 def _without(raw: np.ndarray, per: np.ndarray, mask: np.ndarray) -> np.ndarray:

@@ -233,6 +233,8 @@ def tracker_step(tracks: Tracks, dets: UncertainBoxes, dt: float, cfg: TrackerCo
                 tr.x[free_t[r2]], tr.P[free_t[r2]] = xm[r2], Pm[r2]
                 rows = np.concatenate([rows, free_t[r2]])
                 cols = np.concatenate([cols, free_d[c2]])
+    if cfg.initiation_speed_std is not None and len(tr) and z.shape[0]:
+        rows, cols = _initiation_pass(tracks, tr, rows, cols, z, R, dt, cfg)
     if rows.size:
         xu, Pu = kf_update(tr.x[rows], tr.P[rows], z[cols], R[cols])
         if cfg.position_floor:
@@ -256,6 +258,30 @@ def tracker_step(tracks: Tracks, dets: UncertainBoxes, dt: float, cfg: TrackerCo
         alive = Tracks.concat(alive, born)
         next_id += int(new.size)
     return alive, next_id
+
+
+def _initiation_pass(tracks: Tracks, tr: Tracks, rows: np.ndarray, cols: np.ndarray,
+                     z: np.ndarray, R: np.ndarray, dt: float, cfg: TrackerConfig
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Two-point initiation: tracks born last frame (one hit, velocity still the birth
+    prior) that no detection fits are predicted again with an along-road speed std of
+    ``cfg.initiation_speed_std`` and offered the detections left over; a match is
+    updated from that prediction, so its velocity becomes the two positions'
+    difference. Without it a vehicle far slower than the ego (a stopped car, seen
+    at 25 m/s) is born again every frame at the ego's speed and never confirmed.
+    Returns the extended (rows, cols); ``tr`` is updated in place for new matches."""
+    free_t = np.setdiff1d(np.flatnonzero(tracks.hits == 1), rows)
+    free_d = np.setdiff1d(np.arange(z.shape[0]), cols)
+    if not (free_t.size and free_d.size):
+        return rows, cols
+    P0 = tracks.P[free_t].copy()
+    P0[:, 2, 2] = np.maximum(P0[:, 2, 2], cfg.initiation_speed_std ** 2)
+    xi, Pi = kf_predict(tracks.x[free_t], P0, dt, cfg.noise)
+    r3, c3 = associate(mahalanobis2(xi, Pi, z[free_d], R[free_d]), cfg.gate_chi2)
+    if not r3.size:
+        return rows, cols
+    tr.x[free_t[r3]], tr.P[free_t[r3]] = xi[r3], Pi[r3]
+    return np.concatenate([rows, free_t[r3]]), np.concatenate([cols, free_d[c3]])
 
 
 class Tracker:

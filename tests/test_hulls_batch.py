@@ -163,3 +163,50 @@ def test_empty_batches():
     assert len(empty) == 0 and empty.area.shape == (0,) and empty.polygons().shape == (0,)
     assert len(empty.swept(empty)) == 0
     assert CollisionChecker([empty, empty]).n_hulls == [0, 0]
+
+
+def _halfplane(normal, offset, big=1e3):
+    """The half-plane normal . x >= offset as a large shapely polygon."""
+    n = np.asarray(normal, float) / np.linalg.norm(normal)
+    t = np.array([-n[1], n[0]])
+    o = n * offset / np.linalg.norm(normal)
+    return shapely.Polygon([o - big * t, o + big * t, o + big * t + big * n, o - big * t + big * n])
+
+
+def test_clipped_hulls_match_shapely_intersections():
+    from uncertain_objects.polygons import convex_hulls
+    rng = np.random.default_rng(7)
+    verts, counts = convex_hulls(rng.normal(size=(200, 9, 2)) * rng.uniform(0.5, 3, (200, 1, 1)))
+    hulls = Hulls(verts, counts, 0.9, "joint")
+    for normal in ([1.0, 0.0], [0.3, -1.2]):
+        # offsets through the hulls, a hull's own vertex (touching), and beyond both ends
+        d = np.einsum("nkd,d->nk", verts, normal)
+        offsets = rng.uniform(d.min(axis=1), d.max(axis=1))
+        offsets[:10] = d[:10, 0]
+        offsets[10:15] = d[10:15].min(axis=1) - 1.0  # wholly inside
+        offsets[15:20] = d[15:20].max(axis=1) + 1.0  # nothing left: kept as it was
+        out = hulls.clipped(normal, offsets)
+        for i in range(len(hulls)):
+            poly = shapely.Polygon(verts[i, :counts[i]])
+            want = poly.intersection(_halfplane(normal, offsets[i]))
+            if want.area <= 1e-12:
+                want = poly
+            got = shapely.Polygon(out.vertices[i, :out.counts[i]])
+            assert got.is_valid and got.exterior.is_ccw
+            assert got.area == pytest.approx(want.area, rel=1e-9, abs=1e-9), i
+            assert got.symmetric_difference(want).area < 1e-9, i
+    np.testing.assert_array_equal(out.levels, hulls.levels)
+
+
+def test_clipped_keeps_what_the_half_plane_holds_and_refuses_bad_input():
+    sq = Hulls(np.array([[[0, 0], [2, 0], [2, 2], [0, 2.0]]] * 2), [4, 4], 0.9, "joint")
+    out = sq.clipped([1.0, 0.0], [0.0, 1.0])
+    assert out.area.tolist() == [4.0, 2.0]  # the first touches its bound from inside
+    np.testing.assert_array_equal(out.vertices[0], sq.vertices[0])
+    assert out.contains(np.array([[[1.5, 1.0]], [[1.5, 1.0]]])).tolist() == [True, True]
+    assert out.contains(np.array([[[0.5, 1.0]], [[0.5, 1.0]]])).tolist() == [True, False]
+    assert len(Hulls.empty(0.9, "joint").clipped([1.0, 0.0], [])) == 0
+    for normal, offsets in (([0.0, 0.0], [0, 0]), ([1.0], [0, 0]), ([1.0, 0.0], [0.0]),
+                            ([1.0, 0.0], [np.nan, 0.0])):
+        with pytest.raises(ValueError):
+            sq.clipped(normal, offsets)

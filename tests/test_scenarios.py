@@ -344,3 +344,32 @@ def test_an_escort_rejects_a_bad_speed_floor():
                 v.escort(lambda t: 20.0, 0.0, speed_floor=bad)
     finally:
         adapter.close()
+
+
+def test_traffic_never_reverses_behind_a_stopped_car():
+    # highway-env's IDM keeps braking through zero when it stands too close behind a
+    # stopped car (a 1 m bumper gap) and reverses, at up to 2.3 m/s within 1 s
+    # (Vehicle.MIN_SPEED is -40 m/s); the adapter stops it at 0
+    from highway_env.vehicle.behavior import IDMVehicle
+    cfg = replace(get_scenario("cruise"), env=EnvConfig(vehicles=0, duration=6.0))
+    adapter, env, _ = run(cfg, 0, 0)
+    try:
+        ego = env.vehicle
+        lane = lane_of(ego)
+        x0 = ego.position[0] + 60.0
+        stopped = spawn(env.road, lane, x0, 0.0, None, 0.0)
+        stopped.brake(0.0, 0.0)
+        li = lane_index(env.road, lane)
+        car = IDMVehicle(env.road, env.road.network.get_lane(li).position(x0 - 6.0, 0.0),
+                         heading=0.0, speed=0.0)
+        car.lane_index = car.target_lane_index = li
+        env.road.vehicles.append(car)
+        assert env.road.neighbour_vehicles(car)[0] is stopped  # IDM sees it
+        ego.speed = 0.0
+        start = car.position[0]
+        for _ in range(15):  # 3 s
+            adapter.step(np.array([0.0, 0.0]))
+            assert car.speed == 0.0
+            assert car.position[0] > start - 0.1  # at most one policy step of braking
+    finally:
+        adapter.close()

@@ -301,3 +301,84 @@ def test_lane_values_follow_the_nearest_lead_ahead():
 def test_lane_value_must_be_finite_and_not_negative(bad):
     with pytest.raises(ValueError, match="lane_value_s"):
         PlannerConfig(lane_value_s=bad)
+
+
+def test_emergency_under_contingency_brakes_hard_not_comfortably():
+    """A stopped wall of cars across the road 57 m ahead of an ego at 25 m/s: with
+    contingency checks every candidate's fallback meets it, and the slowest lane-keeping
+    candidate (comfortable braking towards 20 m/s for the 0.8 s commit, then full
+    braking) first meets it in the same check interval as the hard stop. The tie goes to
+    the candidate that travels least, so the ego brakes at full deceleration now;
+    driving the other, replanned before its fallback begins, it would brake at the
+    comfortable 3 m/s^2 all the way into the wall."""
+    cont = Planner(PlannerConfig(hull="joint", p=0.95, contingency_s=0.8), EnvConfig())
+    ego = np.array([0.0, -4.0, 0.0, 25.0])
+    xy = np.array([[57.0, 0.0], [57.0, -4.0], [57.0, -8.0]])
+    plan = cont.plan(ego, 5.0, 2.0, LANES, _predictions(cont, xy, np.zeros((3, 2)), std=0.2))
+    assert plan.kind == "emergency" and plan.blocked.all()
+    first = np.argmax(plan.conflicts, axis=1)
+    assert first[0] == first[-1] == first.max()  # a tie, after at least 1.2 s
+    assert first[-1] * cont.cfg.check_dt >= 1.2
+    assert plan.chosen == len(plan.blocked) - 1  # the hard stop, the last candidate
+    np.testing.assert_allclose(plan.controls[:4, 0], -5.0)
+
+
+def test_brake_max_is_bounded_by_the_actuator_and_the_comfortable_rate():
+    from sim_harness.config import ACCEL_RANGE
+    assert PlannerConfig(brake_max=-ACCEL_RANGE[0]).brake_max == 8.0
+    for bad in (8.5, 2.0):  # beyond the actuator; gentler than comfortable braking
+        with pytest.raises(ValueError, match="brake_max"):
+            PlannerConfig(brake_max=bad)
+
+
+def test_reach_is_a_headway_or_under_contingency_the_fallbacks_stopping_distance():
+    env = EnvConfig()
+    plain = Planner(PlannerConfig(hull="joint", p=0.95), env)
+    cont = Planner(PlannerConfig(hull="joint", p=0.95, contingency_s=0.8, brake_max=8.0), env)
+    m = cont.check_every * env.substeps  # fine steps per check interval
+    n = cont.K * env.substeps + 1
+    v = np.full((1, n), 20.0)
+    np.testing.assert_allclose(plain.reach(v), 0.8 * 20.0)
+    r = cont.reach(v)[0]
+    # every step of the fallback is checked itself: only the last interval reaches ahead,
+    # by what a fallback at 20 m/s still needs to stop at 8 m/s^2 (25 m)
+    np.testing.assert_array_equal(r[:(cont.J - 1) * m], 0.0)
+    np.testing.assert_allclose(r[(cont.J - 1) * m:], 20.0 ** 2 / 16.0)
+    assert np.all(cont.reach(np.zeros((1, n))) == 0.0)
+
+
+def test_contingency_lets_the_ego_follow_a_lead_at_its_own_speed():
+    """A lead 15 m ahead at the ego's 25 m/s: a 0.8 s headway (20 m) blocks keeping the
+    speed; with contingency checks braking at 8 m/s^2 after 0.8 s keeps clear of a lead
+    forecast at constant speed, so the ego keeps its speed."""
+    env = EnvConfig()
+    ego = np.array([0.0, -4.0, 0.0, 25.0])
+    cfg = PlannerConfig(hull="joint", p=0.95, speed_deltas=(0.0,), brake_max=8.0)
+    plain = Planner(cfg, env)
+    cont = Planner(PlannerConfig(hull="joint", p=0.95, speed_deltas=(0.0,), brake_max=8.0,
+                                 contingency_s=0.8), env)
+    keep = 0
+    lead = _predictions(plain, np.array([[20.0, -4.0]]), np.array([[25.0, 0.0]]), std=0.05)
+    assert plain.plan(ego, 5.0, 2.0, LANES, lead).blocked[keep]
+    assert not cont.plan(ego, 5.0, 2.0, LANES, lead).blocked[keep]
+
+
+def test_a_lane_change_once_begun_is_kept():
+    """An ego 1.5 m into a change from the lane at -4 m to the one at -8 m, on an empty
+    road: the lane nearest it is still the old one, so a planner that charges the lane-
+    change cost for leaving the nearest lane steers back; one that remembers where its
+    last plan was going (``target_lane``) charges it for leaving that lane, and goes on."""
+    ego = np.array([0.0, -5.5, 0.0, 20.0])
+    none = [UncertainBoxes(np.zeros((0, 6)), frame="road")] * 9
+    fresh = Planner(PlannerConfig(hull="joint", p=0.95), EnvConfig())
+    assert fresh.target_lane is None
+    assert fresh.plan(ego, 5.0, 2.0, LANES, none).lane == 1
+    assert fresh.target_lane == 1
+    going = Planner(PlannerConfig(hull="joint", p=0.95), EnvConfig())
+    going.target_lane = 2
+    plan = going.plan(ego, 5.0, 2.0, LANES, none)
+    assert plan.lane == 2 and plan.states[-1, 1] < -7.5
+    # a remembered lane that is no neighbour of the nearest one is not held
+    far = Planner(PlannerConfig(hull="joint", p=0.95), EnvConfig())
+    far.target_lane = 2
+    assert far.plan(np.array([0.0, 0.2, 0.0, 20.0]), 5.0, 2.0, LANES, none).lane == 0

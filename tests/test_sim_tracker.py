@@ -316,3 +316,60 @@ def test_tracker_config_refuses_an_unknown_forecast_model():
     assert TrackerConfig(forecast_model="lane_keep").forecast_model == "lane_keep"
     with pytest.raises(ValueError, match="forecast_model"):
         TrackerConfig(forecast_model="lanekeep")
+
+
+def _stopped_car_run(cfg, var, seed, frames=10, v_ego=25.0):
+    """A stopped car at 80 m seen every 0.2 s by an ego at v_ego (the birth prior);
+    returns the tracker after the frames."""
+    rng = np.random.default_rng(seed)
+    tracker = Tracker(cfg)
+    tracker.velocity_prior = np.array([v_ego, 0.0])
+    for k in range(frames):
+        xy = np.array([[80.0, -4.0]]) + np.sqrt(var) * rng.standard_normal((1, 2))
+        tracker.step(_det(xy, var=var), 0.2 if k else 0.0)
+    return tracker
+
+
+@pytest.mark.parametrize("var", [0.0, 0.04, 0.25])
+def test_two_point_initiation_confirms_a_stopped_car(var):
+    # one frame after birth at the ego's 25 m/s the car is 5 m behind its predicted
+    # position: outside the gate at low noise, so without the initiation pass it is
+    # born again every frame and never confirmed (at 0.5 m noise the gate still holds it)
+    cfg = TrackerConfig()
+    for seed in range(3):
+        tr = _stopped_car_run(cfg, var, seed)
+        assert tr.next_id == 1 and len(tr.confirmed()) == 1, (var, seed)
+        # its velocity: stopped, within 4 standard deviations of the filter's own
+        x, P = tr.tracks.x[0], tr.tracks.P[0]
+        assert abs(x[2]) < 4 * np.sqrt(P[2, 2]) + 1e-9, (var, seed, x[2], P[2, 2])
+        lost = _stopped_car_run(TrackerConfig(initiation_speed_std=None), var, seed)
+        if var == 0.0:  # oracle perception: born again in every one of the 10 frames
+            assert lost.next_id == 10 and len(lost.confirmed()) == 0, seed
+        elif var < 0.1:
+            assert lost.next_id > 1, (var, seed)
+
+
+def test_initiation_pass_takes_the_two_point_velocity_and_leaves_matched_tracks_alone():
+    # a confirmed car at 20 m keeps its own detection; a stopped car born at 60 m, 6 m
+    # behind its predicted position 0.2 s later (outside the gates of the 30 m/s birth
+    # prior and of the maneuver pass), takes the two positions' difference, 0 m/s (by
+    # hand: 30 - 6 * 80 / 16.02 = 0.04 m/s at a 20 m/s initiation std)
+    cfg = TrackerConfig()
+    tracker = Tracker(cfg)
+    tracker.velocity_prior = np.array([30.0, 0.0])
+    for k in range(5):
+        tracker.step(_det([[20.0 + 5.0 * k, 0.0]], var=0.01), 0.2 if k else 0.0)
+    old = int(tracker.tracks.ids[0])
+    tracker.step(_det([[45.0, 0.0], [60.0, 4.0]], var=0.01), 0.2)
+    tracker.step(_det([[50.0, 0.0], [60.0, 4.0]], var=0.01), 0.2)
+    by_id = dict(zip(tracker.tracks.ids.tolist(), range(len(tracker.tracks))))
+    assert set(by_id) == {old, old + 1}
+    new = by_id[old + 1]
+    assert tracker.tracks.hits[new] == 2
+    assert abs(tracker.tracks.x[new, 2]) < 0.1
+    assert tracker.tracks.x[by_id[old], 2] == pytest.approx(25.0, abs=0.1)
+
+
+def test_initiation_speed_std_must_be_positive():
+    with pytest.raises(ValueError, match="initiation_speed_std"):
+        TrackerConfig(initiation_speed_std=0.0)

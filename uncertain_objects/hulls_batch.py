@@ -245,6 +245,60 @@ class Hulls(Sequence):
         return Hulls._trusted(verts, counts, self.p, "swept",
                               np.fmin(self.levels, later.levels), None)
 
+    def clipped(self, normal, offsets) -> Hulls:
+        """Hull i intersected with the half-plane ``normal . x >= offsets[i]``.
+
+        For a bound the object cannot cross (a vehicle that never reverses is never
+        behind where its footprint is now): a clipped hull holds the footprint whenever
+        the hull does and the footprint lies in the half-plane, and is never larger. A
+        hull inside its half-plane is returned as it is; one with no area left in it
+        (nothing of it where the object can be) too, unclipped, so the result is never
+        empty. ``normal``: (2,); ``offsets``: (N,) [m]. Method and levels are kept.
+
+        >>> sq = Hulls(np.array([[[0, 0], [2, 0], [2, 2], [0, 2.0]]]), [4], 0.9, "joint")
+        >>> sq.clipped([1.0, 0.0], [1.5]).area.round(6).tolist()
+        [1.0]
+        """
+        nrm = check_finite("normal", np.asarray(normal, dtype=np.float64))
+        if nrm.shape != (2,) or not np.any(nrm):
+            raise ValueError(f"normal must be a non-zero 2-vector, got {normal!r}")
+        off = check_finite("offsets", np.asarray(offsets, dtype=np.float64))
+        if off.shape != (len(self),):
+            raise ValueError(f"offsets must have shape ({len(self)},), got {off.shape}")
+        if len(self) == 0:
+            return self
+        v = self.vertices  # (N, K, 2), the padded edges have zero length
+        d = v @ nrm - off[:, None]  # (N, K) signed distances, >= 0 inside
+        nxt, dn = np.roll(v, -1, axis=1), np.roll(d, -1, axis=1)
+        inside = d >= 0
+        clip = ~inside.all(axis=1) & (np.clip(d, 0, None).max(axis=1) > 0)
+        clip &= inside.any(axis=1)
+        if not clip.any():
+            return self
+        v, d, nxt, dn, inside = v[clip], d[clip], nxt[clip], dn[clip], inside[clip]
+        cross = (d > 0) & (dn < 0) | (d < 0) & (dn > 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(cross, d / (d - dn), 0.0)
+        hits = v + t[..., None] * (nxt - v)
+        # candidate points: inside vertices and edge crossings; the rest replaced by an
+        # inside vertex of the same polygon (a repeat changes no hull)
+        pts = np.concatenate([v, hits], axis=1)
+        ok = np.concatenate([inside, cross], axis=1)
+        first = np.argmax(inside, axis=1)
+        fill = v[np.arange(len(v)), first][:, None, :]
+        pts = np.where(ok[..., None], pts, fill)
+        cv, cc = convex_hulls(pts)
+        # a sliver too thin for a polygon (the hull only touches the half-plane) keeps
+        # the hull as it was
+        k = max(cv.shape[1], self.vertices.shape[1])
+        out = np.concatenate([self.vertices, np.repeat(self.vertices[:, -1:],
+                              k - self.vertices.shape[1], axis=1)], axis=1)
+        cv = np.concatenate([cv, np.repeat(cv[:, -1:], k - cv.shape[1], axis=1)], axis=1)
+        counts = self.counts.copy()
+        idx = np.flatnonzero(clip)
+        out[idx], counts[idx] = cv, cc
+        return Hulls._trusted(out, counts, self.p, self.method, self.levels.copy(), self.boxes)
+
     @staticmethod
     def stack_padded(batches: Sequence[Hulls]) -> tuple[np.ndarray, np.ndarray]:
         """All hulls of several batches as one padded array (M, K, 2) and counts (M,)."""
