@@ -122,12 +122,14 @@ def lane_bound(y: np.ndarray, vy: np.ndarray, lanes_y: np.ndarray) -> np.ndarray
 def _in_lanes(out: list[UncertainBoxes], tracks: Tracks, lanes_y) -> list[UncertainBoxes]:
     """Predicted boxes whose lateral mean goes no further than :func:`lane_bound`."""
     y0, vy = tracks.x[:, 1], tracks.x[:, 3]
-    b = lane_bound(y0, vy, lanes_y)
+    room = lane_bound(y0, vy, lanes_y) - y0  # how far across it may still move
     res = []
     for box in out:
         mean = box.mean.copy()
-        mean[:, 1] = np.where(vy > 0, np.minimum(mean[:, 1], b),
-                              np.where(vy < 0, np.maximum(mean[:, 1], b), mean[:, 1]))
+        d = mean[:, 1] - y0
+        d = np.where(vy > 0, np.minimum(d, np.maximum(room, 0.0)),
+                     np.where(vy < 0, np.maximum(d, np.minimum(room, 0.0)), d))
+        mean[:, 1] = y0 + d
         res.append(box.replace_arrays(mean=mean))
     return res
 

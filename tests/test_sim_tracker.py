@@ -373,3 +373,26 @@ def test_initiation_pass_takes_the_two_point_velocity_and_leaves_matched_tracks_
 def test_initiation_speed_std_must_be_positive():
     with pytest.raises(ValueError, match="initiation_speed_std"):
         TrackerConfig(initiation_speed_std=0.0)
+
+
+def test_lane_forecast_stops_the_lateral_mean_at_the_lane_being_entered():
+    # three tracks at 20 m/s: one 1.9 m into a change towards the lane at -8 m (-1 m/s
+    # across), one on its lane centre, one beyond the outermost centre drifting out
+    n = 3
+    x = np.array([[0.0, -6.1, 20.0, -1.0], [0.0, -4.0, 20.0, 0.0], [0.0, -8.3, 20.0, -0.5]])
+    P = np.tile(np.diag([0.04, 0.04, 0.25, 0.25]), (n, 1, 1))
+    tracks = Tracks(ids=np.arange(n), x=x, P=P,
+                    shape_mean=np.tile([np.log(4.5), np.log(1.9), 0.0, 1.0], (n, 1)),
+                    shape_cov=np.tile(np.eye(4) * 1e-3, (n, 1, 1)),
+                    misses=np.zeros(n, dtype=np.int64), hits=np.full(n, 9),
+                    truth=np.arange(n), accel=np.zeros(n))
+    times = np.array([0.0, 1.0, 3.2])
+    lanes = np.array([0.0, -4.0, -8.0])
+    cv = predict_tracks(tracks, times, 0.5)
+    ln = predict_tracks(tracks, times, 0.5, lanes_y=lanes)
+    # by hand: -6.1 - t until -8 (1.9 s), the centre stays, the outer one where it is
+    np.testing.assert_allclose([b.mean[:, 1] for b in ln],
+                               [[-6.1, -4.0, -8.3], [-7.1, -4.0, -8.3], [-8.0, -4.0, -8.3]])
+    for b, c in zip(ln, cv):
+        np.testing.assert_array_equal(b.cov, c.cov)
+        np.testing.assert_array_equal(b.mean[:, 0], c.mean[:, 0])
