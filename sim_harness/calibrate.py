@@ -44,6 +44,22 @@ def fit_calibration(cfg: SimConfig, frames: int = 80) -> Calibrator:
     return _fit(cfg.env, cfg.noise, float(cfg.planner.p), int(frames))
 
 
+def detection_calibrator(cfg: SimConfig) -> Calibrator | None:
+    """The calibrator applied to the detections before the tracker, or None: for the
+    ``calibrated`` hull method with ``cfg.tracker.calibrate_detections`` on noise or
+    detector perception (:func:`fit_calibration`'s, cached), so that the filter weighs
+    each detection by its calibrated covariance instead of the one reported."""
+    if not (cfg.tracker.calibrate_detections and cfg.planner.hull == "calibrated"
+            and cfg.policy != "idm" and cfg.perception in ("noise", "detector")):
+        return None
+    return fit_calibration(cfg)
+
+
+def calibrated(calibrator: Calibrator | None, dets: UncertainBoxes) -> UncertainBoxes:
+    """``dets`` with the calibrator's covariances (as they are without one or detections)."""
+    return dets if calibrator is None or len(dets) == 0 else calibrator.apply(dets)
+
+
 @lru_cache(maxsize=16)
 def _fit(env: EnvConfig, noise: NoiseConfig, p: float, frames: int) -> Calibrator:
     perception = NoisePerception(noise)

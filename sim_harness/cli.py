@@ -127,6 +127,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="error model of a fitted forecast: mixture (lateral lane-change "
                    "mode moment-matched, default), lane_keep (lane keeping only: lane "
                    "changes are left to the hull's level) or quantile")
+    p.add_argument("--calibrate-detections", action="store_true",
+                   help="the calibrated hull method also calibrates the detections' "
+                   "covariances before the tracker")
     p.add_argument("--lane-forecast", action="store_true",
                    help="the forecast's lateral mean stops at the lane centre a track "
                    "moves towards")
@@ -189,6 +192,7 @@ def _base_config(args: argparse.Namespace, scenario: str = "cruise"):
                       lateral_noise=args.lateral_noise,
                       braking_forecast=args.braking_forecast,
                       lane_forecast=args.lane_forecast,
+                      calibrate_detections=args.calibrate_detections,
                       forecast_model=args.forecast_model)
     try:
         return replace(base, env=env, faults=faults, perception=args.perception,

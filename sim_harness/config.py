@@ -197,6 +197,11 @@ class TrackerConfig:
         to standstill instead of at constant velocity (the mean only; the covariance is
         the forecast's). A constant-velocity forecast of a lead braking at 7 m/s^2
         tells the planner that comfortable braking leaves room when it does not.
+    calibrate_detections : with the ``calibrated`` hull method, the detections' covariances
+        are calibrated before the tracker as well (:func:`sim_harness.calibrate.
+        detection_calibrator`: the detection calibrator's variance scales, fitted on
+        held-out frames), so that the filter weighs them by their real noise; the
+        other methods' trackers take the detections as reported.
     lane_forecast : the forecast's lateral mean stops at the lane centre a track moves
         towards (:func:`sim_harness.forecast.lane_bound`) instead of crossing it at
         constant lateral velocity: a car ending its lane change is not forecast into
@@ -220,6 +225,7 @@ class TrackerConfig:
     braking_forecast: bool = False
     initiation_speed_std: float | None = 20.0
     lane_forecast: bool = False
+    calibrate_detections: bool = False
     forecast_model: str = "mixture"
 
     def __post_init__(self) -> None:

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim_harness.calibrate import fit_calibration
+from sim_harness.calibrate import calibrated, detection_calibrator, fit_calibration
 from sim_harness.config import SimConfig
 from sim_harness.conflict_log import ConflictLog
 from sim_harness.conflict_metrics import collisions_per_km
@@ -108,6 +108,7 @@ def run_episode(cfg: SimConfig, seed: int, record: bool = False,
         # ``sim horizon --perception detector`` measures one)
         calibrator = (fit_calibration(cfg) if cfg.perception == "detector"
                       else fit_horizon_calibration(cfg))
+    det_calibrator = detection_calibrator(cfg)
     timings = dict.fromkeys(STAGES, 0.0)
     clock = time.perf_counter
     t0 = clock()
@@ -159,6 +160,7 @@ def run_episode(cfg: SimConfig, seed: int, record: bool = False,
         t = clock()
         confirmed = int(np.sum((tracker.tracks.hits >= 2) & (tracker.tracks.misses == 0)))
         dets, degraded = guarded_detect(perception, delay(scene), rng, counts)
+        dets = calibrated(det_calibrator, dets)
         timings["perceive"] += clock() - t
         t = clock()
         ego_v = scene.ego[3] * np.array([np.cos(scene.ego[2]), np.sin(scene.ego[2])])

@@ -25,7 +25,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from sim_harness.calibrate import DISTANCE_BINS, HELD_OUT_SEED
+from sim_harness.calibrate import DISTANCE_BINS, HELD_OUT_SEED, calibrated, detection_calibrator
 from sim_harness.config import FaultConfig, PlannerConfig, SimConfig
 from sim_harness.env_adapter import HighwayAdapter
 from sim_harness.forecast import predict_tracks
@@ -100,6 +100,7 @@ def forecast_pairs(cfg: SimConfig, seeds) -> ForecastPairs:
     boxes: list[list[UncertainBoxes]] = [[] for _ in times]
     corners: list[list[np.ndarray]] = [[] for _ in times]
     scenario = get_scenario(cfg.scenario)
+    det_calibrator = detection_calibrator(cfg)
     for seed in seeds:
         adapter = HighwayAdapter(cfg.env, ego="planner")
         script = scenario.script(int(seed))
@@ -118,7 +119,8 @@ def forecast_pairs(cfg: SimConfig, seeds) -> ForecastPairs:
                 truth_at.append(true_corners(scene))
                 ego_v = scene.ego[3] * np.array([np.cos(scene.ego[2]), np.sin(scene.ego[2])])
                 tracker.velocity_prior = ego_v
-                tracker.step(perception.detect(delay(scene), rng), step_dt)
+                tracker.step(calibrated(det_calibrator,
+                                        perception.detect(delay(scene), rng)), step_dt)
                 if step % planner.replan_every == 0:
                     tracks = tracker.confirmed()
                     if len(tracks):

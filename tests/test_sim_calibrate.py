@@ -52,3 +52,46 @@ def test_calibrated_episode_runs_and_reports_nominal_p():
     assert row["calibrated_on"] == "cruise"  # its horizon calibration's traffic
     assert run_episode(replace(cfg, planner=replace(cfg.planner, hull="joint")),
                        0).row["calibrated_on"] == ""
+
+
+def test_calibrated_detections_make_the_filter_consistent():
+    # detections of a car at 20 m/s whose real position noise is twice the reported
+    # (miscalibration 2): the filter fed them as reported is overconfident (position
+    # NEES well above its 2 degrees of freedom); fed them through the detection
+    # calibrator it is consistent. Only the calibrated method with the option gets one.
+    from sim_harness.calibrate import calibrated, detection_calibrator
+    from sim_harness.config import TrackerConfig
+    from sim_harness.tracker import Tracker
+    base = default_config()
+    cfg = replace(base, env=EnvConfig(vehicles=10, duration=10.0),
+                  noise=replace(base.noise, miscalibration=2.0),
+                  planner=replace(base.planner, hull="calibrated", p=0.9),
+                  tracker=replace(base.tracker, calibrate_detections=True))
+    cal = detection_calibrator(cfg)
+    assert cal is not None
+    assert detection_calibrator(replace(cfg, tracker=base.tracker)) is None
+    assert detection_calibrator(replace(cfg, planner=replace(cfg.planner, hull="joint"))) is None
+    assert detection_calibrator(replace(cfg, perception="oracle")) is None
+    none = UncertainBoxes(np.zeros((0, 6)), frame="road")
+    assert calibrated(cal, none) is none and calibrated(None, none) is none
+    reported, real = 0.2, 0.4
+    nees = {True: [], False: []}
+    for seed in range(3):
+        for use in (True, False):
+            rng = np.random.default_rng(seed)
+            tracker = Tracker(TrackerConfig())
+            tracker.velocity_prior = np.array([20.0, 0.0])
+            for k in range(100):
+                truth = np.array([30.0 + 4.0 * k, 0.0])
+                z = truth + real * rng.standard_normal(2)
+                mean = np.array([[*z, np.log(4.5), np.log(1.9), 0.0, 1.0]])
+                cov = np.diag([reported ** 2] * 2 + [1e-3] * 4)[None]
+                dets = UncertainBoxes(mean, cov=cov, labels=["Car"], frame="road")
+                tracker.step(calibrated(cal if use else None, dets), 0.2 if k else 0.0)
+                if k >= 20 and len(tracker.tracks) == 1:
+                    e = tracker.tracks.x[0, :2] - truth
+                    nees[use].append(float(e @ np.linalg.solve(tracker.tracks.P[0, :2, :2], e)))
+    assert len(nees[True]) == 3 * 80
+    # 240 correlated draws of a chi2(2) (mean 2) for the consistent filter
+    assert 1.3 < np.mean(nees[True]) < 2.9
+    assert np.mean(nees[False]) > 2 * np.mean(nees[True])
