@@ -15,6 +15,7 @@ and setting.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import lru_cache
 
 import numpy as np
@@ -45,14 +46,17 @@ def fit_calibration(cfg: SimConfig, frames: int = 80) -> Calibrator:
 
 
 def detection_calibrator(cfg: SimConfig) -> Calibrator | None:
-    """The calibrator applied to the detections before the tracker, or None: for the
-    ``calibrated`` hull method with ``cfg.tracker.calibrate_detections`` on noise or
-    detector perception (:func:`fit_calibration`'s, cached), so that the filter weighs
-    each detection by its calibrated covariance instead of the one reported."""
-    if not (cfg.tracker.calibrate_detections and cfg.planner.hull == "calibrated"
-            and cfg.policy != "idm" and cfg.perception in ("noise", "detector")):
+    """The calibrator applied to the detections before the tracker, or None: with
+    ``cfg.tracker.calibrate_detections`` on noise or detector perception
+    (:func:`fit_calibration`'s, cached), so that the filter weighs each detection by its
+    calibrated covariance instead of the one reported. Episodes use it for the
+    ``calibrated`` hull method only (:func:`sim_harness.episode.run_episode`); the
+    horizon calibration's held-out episodes, which that method's hulls are fitted on,
+    use it whenever the option is set."""
+    if not (cfg.tracker.calibrate_detections and cfg.policy != "idm"
+            and cfg.perception in ("noise", "detector")):
         return None
-    return fit_calibration(cfg)
+    return fit_calibration(replace(cfg, planner=replace(cfg.planner, hull="calibrated")))
 
 
 def calibrated(calibrator: Calibrator | None, dets: UncertainBoxes) -> UncertainBoxes:

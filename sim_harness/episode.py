@@ -108,7 +108,8 @@ def run_episode(cfg: SimConfig, seed: int, record: bool = False,
         # ``sim horizon --perception detector`` measures one)
         calibrator = (fit_calibration(cfg) if cfg.perception == "detector"
                       else fit_horizon_calibration(cfg))
-    det_calibrator = detection_calibrator(cfg)
+    # the calibrated method's tracker takes calibrated detections (with the option)
+    det_calibrator = detection_calibrator(cfg) if cfg.planner.hull == "calibrated" else None
     timings = dict.fromkeys(STAGES, 0.0)
     clock = time.perf_counter
     t0 = clock()

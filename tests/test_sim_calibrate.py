@@ -70,8 +70,13 @@ def test_calibrated_detections_make_the_filter_consistent():
     cal = detection_calibrator(cfg)
     assert cal is not None
     assert detection_calibrator(replace(cfg, tracker=base.tracker)) is None
-    assert detection_calibrator(replace(cfg, planner=replace(cfg.planner, hull="joint"))) is None
     assert detection_calibrator(replace(cfg, perception="oracle")) is None
+    assert detection_calibrator(replace(cfg, policy="idm")) is None
+    # the horizon calibration's key drops the hull method; its held-out episodes must
+    # still see calibrated detections, or the calibrated hulls would be fitted on tracks
+    # unlike the ones they are applied to
+    from sim_harness.horizon_calibration import calibration_key
+    assert detection_calibrator(calibration_key(cfg)) is not None
     none = UncertainBoxes(np.zeros((0, 6)), frame="road")
     assert calibrated(cal, none) is none and calibrated(None, none) is none
     reported, real = 0.2, 0.4
