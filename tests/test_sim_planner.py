@@ -382,3 +382,28 @@ def test_a_lane_change_once_begun_is_kept():
     far = Planner(PlannerConfig(hull="joint", p=0.95), EnvConfig())
     far.target_lane = 2
     assert far.plan(np.array([0.0, 0.2, 0.0, 20.0]), 5.0, 2.0, LANES, none).lane == 0
+
+
+def test_forward_only_cuts_the_backward_tail_and_keeps_the_footprint():
+    """A stopped car (true footprint x in [17.5, 22.5]) whose hull now reaches 1 m around
+    it and whose forecast hulls reach 25 m behind it: clipped to ahead of the hull now's
+    rear (x >= 16.5), the later hulls lose the tail, keep the footprint, and are
+    smaller; an object already ahead of its hull now is left as it was."""
+    from sim_harness.planner import forward_only
+
+    def box(x0, x1, y0, y1):
+        return [[x0, y0], [x1, y0], [x1, y1], [x0, y1]]
+
+    now = Hulls(np.array([box(16.5, 23.5, -5.0, -3.0), box(40.0, 46.0, -1.0, 1.0)]),
+                [4, 4], 0.95, "joint")
+    later = Hulls(np.array([box(-2.5, 30.0, -6.0, -2.0), box(50.0, 60.0, -1.5, 1.5)]),
+                  [4, 4], 0.95, "joint")
+    out = forward_only([now, later, later])
+    assert out[0] is now
+    for h in out[1:]:
+        assert h.bounds[0][0, 0] == pytest.approx(16.5)
+        assert h.area[0] == pytest.approx((30.0 - 16.5) * 4.0)
+        np.testing.assert_array_equal(h.vertices[1], later.vertices[1])
+        foot = np.array([[[17.5, -5.0], [22.5, -5.0], [22.5, -3.0], [17.5, -3.0]],
+                         [[52.0, -1.0], [57.0, -1.0], [57.0, 1.0], [52.0, 1.0]]])
+        assert h.contains(foot).all()
