@@ -97,6 +97,14 @@ def test_calibrated_detections_make_the_filter_consistent():
                     e = tracker.tracks.x[0, :2] - truth
                     nees[use].append(float(e @ np.linalg.solve(tracker.tracks.P[0, :2, :2], e)))
     assert len(nees[True]) == 3 * 80
-    # 240 correlated draws of a chi2(2) (mean 2) for the consistent filter
-    assert 1.3 < np.mean(nees[True]) < 2.9
-    assert np.mean(nees[False]) > 2 * np.mean(nees[True])
+    # a consistent filter's NEES is chi2(2): mean 2, std 2. Successive frames' errors are
+    # correlated, so the mean's standard error is taken over the effective sample size
+    # n / (1 + 2 sum of the lag-1..10 autocorrelations), each seed's run apart
+    cal, raw = np.array(nees[True]).reshape(3, 80), np.array(nees[False])
+    x = cal - cal.mean(axis=1, keepdims=True)
+    rho = [np.sum(x[:, k:] * x[:, :-k]) / np.sum(x * x) for k in range(1, 11)]
+    n_eff = cal.size / (1.0 + 2.0 * max(float(np.sum(rho)), 0.0))
+    se = 2.0 / np.sqrt(n_eff)
+    assert abs(cal.mean() - 2.0) < 3.0 * se, (cal.mean(), se)
+    # the filter fed the reported noise is overconfident beyond that spread
+    assert raw.mean() - 2.0 > 3.0 * se * np.sqrt(cal.size / raw.size), (raw.mean(), se)

@@ -271,8 +271,8 @@ class Hulls(Sequence):
         d = v @ nrm - off[:, None]  # (N, K) signed distances, >= 0 inside
         nxt, dn = np.roll(v, -1, axis=1), np.roll(d, -1, axis=1)
         inside = d >= 0
-        clip = ~inside.all(axis=1) & (np.clip(d, 0, None).max(axis=1) > 0)
-        clip &= inside.any(axis=1)
+        # something outside, and some area inside (d > 0 somewhere)
+        clip = ~inside.all(axis=1) & (d.max(axis=1) > 0)
         if not clip.any():
             return self
         v, d, nxt, dn, inside = v[clip], d[clip], nxt[clip], dn[clip], inside[clip]
