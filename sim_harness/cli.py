@@ -112,6 +112,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--brake-max", type=float_in(0.0, 8.0, lo_open=True), default=5.0,
                    metavar="A", help="the planner's full deceleration [m/s^2] (hard stops, "
                    "contingency fallbacks, emergencies; at most the actuator's 8; default 5)")
+    p.add_argument("--lead-brake", type=float_in(0.0, 15.0, lo_open=True), default=None,
+                   metavar="A", help="with --contingency: check the fallbacks against every "
+                   "other vehicle braking at up to A m/s^2 from now to standstill (each "
+                   "hull stretched back by the distance it would fall short of its "
+                   "forecast; default: the forecast as it is)")
     p.add_argument("--forward-only", action="store_true",
                    help="clip each object's later hulls to ahead of the rear of its hull "
                    "now (vehicles never reverse)")
@@ -184,7 +189,7 @@ def _base_config(args: argparse.Namespace, scenario: str = "cruise"):
                           hard_horizon_s=args.hard_horizon,
                           ignore_unavoidable_beside=args.ignore_beside,
                           contingency_s=args.contingency, brake_max=args.brake_max,
-                          forward_only=args.forward_only,
+                          forward_only=args.forward_only, lead_brake=args.lead_brake,
                           lane_value_s=args.lane_value)
     except ValueError as exc:
         raise CommandError(str(exc)) from None

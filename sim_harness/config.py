@@ -320,6 +320,14 @@ class PlannerConfig:
         ahead of the rear of its hull now (:func:`sim_harness.planner.forward_only`):
         vehicles never reverse, so the clip keeps the plan's union bound and removes
         the backward tail of a stopped car's forecast hull.
+    lead_brake : with contingency checks, the deceleration [m/s^2] every other vehicle
+        is assumed able to brake at from now to standstill when the fallbacks are
+        checked (None, default: the forecast as it is). Each object's hull at a check
+        time is stretched back along the road by how far short of its forecast a
+        vehicle braking that hard stops (:func:`sim_harness.planner.braking_envelope`):
+        a fallback clear of it brakes clear of a lead that brakes at up to that rate at
+        any moment, the responsibility-sensitive-safety assumption on the vehicle
+        ahead, which a constant-velocity forecast does not make.
     lane_value_s : time beyond the horizon [s] over which a candidate's end lane is
         valued (0, default: progress within the horizon only). A candidate then scores
         its progress plus the distance it could still cover in that time in its target
@@ -352,9 +360,17 @@ class PlannerConfig:
     contingency_s: float | None = None
     lane_value_s: float = 0.0
     forward_only: bool = False
+    lead_brake: float | None = None
 
     def __post_init__(self) -> None:
         _choice("hull", self.hull, HULL_METHODS)
+        if self.lead_brake is not None:
+            if not (np.isfinite(self.lead_brake) and self.lead_brake > 0):
+                raise ValueError(f"lead_brake must be a positive deceleration [m/s^2], "
+                                 f"got {self.lead_brake!r}")
+            if self.contingency_s is None:
+                raise ValueError("lead_brake needs contingency checks (contingency_s): it "
+                                 "is what the fallbacks are checked against")
         if not (np.isfinite(self.lane_value_s) and self.lane_value_s >= 0):
             raise ValueError(f"lane_value_s must be finite and >= 0, got {self.lane_value_s!r}")
         if self.contingency_s is not None:

@@ -339,6 +339,9 @@ class Planner:
         near = self._near(np.stack([b.corners() for b in predictions]), ro)
         ends, mid = self.step_hulls(predictions, near)
         steps = [ends[0][near]] + mid + [ends[1][near]]
+        if self.cfg.lead_brake is not None and near:
+            steps = braking_envelope(steps, [b[near] for b in predictions],
+                                     self.check_times, self.cfg.lead_brake)
         if self.cfg.forward_only and near:
             steps = forward_only(steps)
         obstacles = self.object_swept(steps)
@@ -534,6 +537,45 @@ class Planner:
         none = Hulls.empty(self.cfg.p, self.cfg.hull)
         return self._brake(ego, length, lanes_y, self.cfg.brake_comfort, "brake", empty,
                            None, none, none, np.zeros((0, self.K + 1, 4)))
+
+
+def braking_envelope(steps: list[Hulls], predictions: list[UncertainBoxes],
+                     times: np.ndarray, decel: float) -> list[Hulls]:
+    """Each object's hulls at the check times, stretched back along the road by how far
+    short of its forecast it would be, braking at ``decel`` [m/s^2] from now to
+    standstill: ``max(d_forecast(t) - d_brake(t), 0)``, ``d_forecast`` the forecast
+    mean's along-road travel since now, ``d_brake`` the travel of its speed now braked
+    at ``decel`` (:func:`stopping_travel`).
+
+    A stretched hull holds the footprint whenever the forecast hull holds the footprint
+    the vehicle would have without braking that hard, so checked against these the
+    contingency fallback stays clear of a lead braking at up to ``decel`` at any
+    moment (docs/design.md, "Leads that brake"). Predictions: the tracks' boxes at the
+    check ``times`` (the same objects as ``steps``).
+    """
+    x0 = predictions[0].mean[:, 0]
+    vel = predictions[0].velocity
+    v = np.maximum(vel[:, 0] if vel is not None
+                   else (predictions[1].mean[:, 0] - x0) / float(times[1]), 0.0)
+    out = []
+    for h, b, t in zip(steps, predictions, times):
+        if t <= 0:
+            out.append(h)
+            continue
+        short = b.mean[:, 0] - x0 - stopping_travel(v, float(decel), float(t))
+        out.append(h.stretched((-1.0, 0.0), np.maximum(short, 0.0)))
+    return out
+
+
+def stopping_travel(v: np.ndarray, decel: float, t: float) -> np.ndarray:
+    """Distance [m] covered in ``t`` [s] from speeds v [m/s] braking at ``decel``
+    [m/s^2] down to standstill.
+
+    >>> stopping_travel(np.array([20.0, 4.0]), 8.0, 1.0).tolist()
+    [16.0, 1.0]
+    """
+    te = np.minimum(t, v / decel)
+    return v * te - 0.5 * decel * te * te
 
 
 def forward_only(steps: list[Hulls]) -> list[Hulls]:

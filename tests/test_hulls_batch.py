@@ -210,3 +210,39 @@ def test_clipped_keeps_what_the_half_plane_holds_and_refuses_bad_input():
                             ([1.0, 0.0], [np.nan, 0.0])):
         with pytest.raises(ValueError):
             sq.clipped(normal, offsets)
+
+
+def test_stretched_hulls_are_minkowski_sums_with_the_segment():
+    """Random convex hulls stretched along two directions by random lengths (0 among
+    them) against shapely: the union of the hull and its translate, convexified."""
+    from uncertain_objects.polygons import convex_hulls
+    rng = np.random.default_rng(11)
+    verts, counts = convex_hulls(rng.normal(size=(120, 8, 2)) * rng.uniform(0.5, 3, (120, 1, 1)))
+    hulls = Hulls(verts, counts, 0.9, "joint")
+    for direction in ([-1.0, 0.0], [0.6, 0.8]):
+        u = np.asarray(direction) / np.hypot(*direction)
+        lengths = rng.uniform(0.0, 30.0, len(hulls))
+        lengths[:10] = 0.0
+        out = hulls.stretched(np.asarray(direction) * 3.0, lengths)  # not unit: normalised
+        for i in range(len(hulls)):
+            poly = shapely.Polygon(verts[i, :counts[i]])
+            moved = shapely.affinity.translate(poly, *(lengths[i] * u))
+            want = shapely.union_all([poly, moved]).convex_hull
+            got = shapely.Polygon(out.vertices[i, :out.counts[i]])
+            assert got.is_valid and got.exterior.is_ccw
+            assert got.symmetric_difference(want).area < 1e-9 * max(want.area, 1.0), i
+            # the area by hand: the hull's plus its width across u times the length
+            across = verts[i, :counts[i]] @ np.array([-u[1], u[0]])
+            assert got.area == pytest.approx(poly.area + lengths[i] * np.ptp(across), rel=1e-9)
+    np.testing.assert_array_equal(out.levels, hulls.levels)
+
+
+def test_stretched_refuses_bad_input():
+    sq = Hulls(np.array([[[0, 0], [2, 0], [2, 2], [0, 2.0]]] * 2), [4, 4], 0.9, "joint")
+    assert sq.stretched([1.0, 0.0], [0.0, 0.0]) is sq
+    assert len(Hulls.empty(0.9, "joint").stretched([1.0, 0.0], [])) == 0
+    for direction, lengths in (([0.0, 0.0], [1, 1]), ([1.0], [1, 1]), ([1.0, 0.0], [1.0]),
+                               ([1.0, 0.0], [np.nan, 0.0]), ([1.0, 0.0], [-1.0, 0.0]),
+                               ([np.inf, 0.0], [1, 1])):
+        with pytest.raises(ValueError):
+            sq.stretched(direction, lengths)

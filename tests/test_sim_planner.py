@@ -7,7 +7,7 @@ import shapely
 from sim_harness.config import EnvConfig, PlannerConfig
 from sim_harness.planner import Planner
 from sim_harness.speed_qp import NO_GAP, SpeedQP
-from uncertain_objects import Hulls, UncertainBoxes
+from uncertain_objects import Hulls, UncertainBoxes, confidence_hulls
 from uncertain_objects.polygons import convex_hulls
 
 LANES = np.array([0.0, -4.0, -8.0])
@@ -407,3 +407,63 @@ def test_forward_only_cuts_the_backward_tail_and_keeps_the_footprint():
         foot = np.array([[[17.5, -5.0], [22.5, -5.0], [22.5, -3.0], [17.5, -3.0]],
                          [[52.0, -1.0], [57.0, -1.0], [57.0, 1.0], [52.0, 1.0]]])
         assert h.contains(foot).all()
+
+
+def test_lead_brake_keeps_the_responsibility_sensitive_gap():
+    """A lead at the ego's 25 m/s, contingency after 0.8 s at 8 m/s^2. Forecast at
+    constant speed, a 15 m bumper gap is clear; if the lead may brake at 8 m/s^2 too,
+    the ego needs its commit travel, 25 m/s x 0.8 s = 20 m: 15 m is blocked, 25 m clear
+    (its fallback front then stops 5 m short of the lead's rear, by hand)."""
+    env = EnvConfig()
+    ego = np.array([0.0, -4.0, 0.0, 25.0])
+
+    def cfg(**kw):
+        return PlannerConfig(hull="joint", p=0.95, speed_deltas=(0.0,), brake_max=8.0,
+                             contingency_s=0.8, **kw)
+
+    cv, rss = Planner(cfg(), env), Planner(cfg(lead_brake=8.0), env)
+    keep = 0
+    for gap, blocked in ((15.0, True), (25.0, False)):
+        lead = _predictions(cv, np.array([[gap + 5.0, -4.0]]), np.array([[25.0, 0.0]]),
+                            std=0.05)
+        assert not cv.plan(ego, 5.0, 2.0, LANES, lead).blocked[keep]
+        assert rss.plan(ego, 5.0, 2.0, LANES, lead).blocked[keep] == blocked, gap
+
+
+def test_braking_envelope_stretches_back_by_the_braking_shortfall():
+    """Hulls of a lead at 20 m/s forecast at constant speed and of a stopped car: braking
+    at 8 m/s^2 the lead falls 20 - 16 = 4 m short after 1 s and 60 - 25 = 35 m after 3 s
+    (stopped at 2.5 s), so its hulls reach that much further back; the stopped car's
+    are left as they were, and so is the hull now."""
+    from sim_harness.planner import braking_envelope
+
+    times = np.array([0.0, 1.0, 3.0])
+    x = np.array([[10.0, 40.0], [30.0, 40.0], [70.0, 40.0]])  # lead, stopped car
+    preds = [UncertainBoxes.from_poses(xi, [0.0, -4.0], [0.0, 0.0], 5.0, 2.0,
+                                       velocity=[[20.0, 0.0], [0.0, 0.0]], frame="road")
+             for xi in x]
+    hulls = [confidence_hulls(b, 0.9, "median") for b in preds]
+    out = braking_envelope(hulls, preds, times, 8.0)
+    assert out[0] is hulls[0]
+    for j, short in ((1, 4.0), (2, 35.0)):
+        lo, hi = out[j].bounds
+        assert lo[0, 0] == pytest.approx(x[j, 0] - 2.5 - short)
+        assert hi[0, 0] == pytest.approx(x[j, 0] + 2.5)
+        assert out[j].area[0] == pytest.approx((5.0 + short) * 2.0)
+        np.testing.assert_allclose(out[j].vertices[1, :4], hulls[j].vertices[1, :4])
+    # a forecast braking at 10 m/s^2 (travel 15 m in 1 s, 20 m by 3 s) is already
+    # shorter than braking at 8 (16 m, 25 m): not stretched
+    hard = [UncertainBoxes.from_poses([xi], [0.0], [0.0], 5.0, 2.0, velocity=[[20.0, 0.0]],
+                                      frame="road") for xi in (10.0, 25.0, 30.0)]
+    hh = [confidence_hulls(b, 0.9, "median") for b in hard]
+    for a, b in zip(braking_envelope(hh, hard, times, 8.0), hh):
+        np.testing.assert_allclose(a.vertices[0, :4], b.vertices[0, :4])
+
+
+def test_lead_brake_needs_contingency_and_a_positive_rate():
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="lead_brake"):
+            PlannerConfig(contingency_s=0.8, lead_brake=bad)
+    with pytest.raises(ValueError, match="contingency"):
+        PlannerConfig(lead_brake=8.0)
+    assert PlannerConfig(contingency_s=0.8, lead_brake=8.0).lead_brake == 8.0

@@ -176,6 +176,12 @@ def test_cli_scene_defaults_to_the_scenarios_and_options_override():
     assert cruise.planner.lane_value_s == 0.0 and cruise.tracker.forecast_model == "mixture"
     given = _base_config(_args("--lane-value", "3", "--forecast-model", "lane_keep"), "cruise")
     assert given.planner.lane_value_s == 3.0 and given.tracker.forecast_model == "lane_keep"
+    # leads that brake: with contingency checks only
+    assert cruise.planner.lead_brake is None
+    rss = _base_config(_args("--contingency", "0.8", "--lead-brake", "8"), "cruise")
+    assert rss.planner.lead_brake == 8.0
+    with pytest.raises(CommandError, match="lead_brake needs contingency"):
+        _base_config(_args("--lead-brake", "8"), "cruise")
 
 
 def _row(scenario, hull, seed, distance, pairs, missed, alarms, events=0, hits=0,

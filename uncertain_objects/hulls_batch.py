@@ -299,6 +299,45 @@ class Hulls(Sequence):
         out[idx], counts[idx] = cv, cc
         return Hulls._trusted(out, counts, self.p, self.method, self.levels.copy(), self.boxes)
 
+    def stretched(self, direction, lengths) -> Hulls:
+        """Hull i swept along ``direction`` by ``lengths[i]``: its Minkowski sum with the
+        segment from 0 to ``lengths[i] * direction``.
+
+        Where an object may be when it can lie anywhere up to that far along the line
+        from a footprint the hull holds (a lead that may brake harder than its forecast
+        lies up to its extra braking distance behind it): a stretched hull holds the
+        footprint whenever the hull holds it before the displacement, and contains the
+        hull. ``direction``: (2,) unit-normalised here; ``lengths``: (N,) [m], >= 0 (0
+        keeps the hull). Method and levels are kept.
+
+        >>> sq = Hulls(np.array([[[0, 0], [2, 0], [2, 2], [0, 2.0]]]), [4], 0.9, "joint")
+        >>> sq.stretched([-1.0, 0.0], [3.0]).area.round(6).tolist()
+        [10.0]
+        """
+        u = check_finite("direction", np.asarray(direction, dtype=np.float64))
+        if u.shape != (2,) or not np.any(u):
+            raise ValueError(f"direction must be a non-zero 2-vector, got {direction!r}")
+        u = u / np.hypot(u[0], u[1])
+        ln = check_finite("lengths", np.asarray(lengths, dtype=np.float64))
+        if ln.shape != (len(self),):
+            raise ValueError(f"lengths must have shape ({len(self)},), got {ln.shape}")
+        if np.any(ln < 0):
+            raise ValueError(f"lengths must be >= 0, got min {float(ln.min())!r}")
+        move = ln > 0
+        if not move.any():
+            return self
+        v = self.vertices[move]
+        pts = np.concatenate([v, v + ln[move, None, None] * u], axis=1)
+        cv, cc = convex_hulls(pts)
+        k = max(cv.shape[1], self.vertices.shape[1])
+        out = np.concatenate([self.vertices, np.repeat(self.vertices[:, -1:],
+                              k - self.vertices.shape[1], axis=1)], axis=1)
+        cv = np.concatenate([cv, np.repeat(cv[:, -1:], k - cv.shape[1], axis=1)], axis=1)
+        counts = self.counts.copy()
+        idx = np.flatnonzero(move)
+        out[idx], counts[idx] = cv, cc
+        return Hulls._trusted(out, counts, self.p, self.method, self.levels.copy(), self.boxes)
+
     @staticmethod
     def stack_padded(batches: Sequence[Hulls]) -> tuple[np.ndarray, np.ndarray]:
         """All hulls of several batches as one padded array (M, K, 2) and counts (M,)."""
