@@ -423,7 +423,8 @@ class Planner:
             polys = self.ego_swept(ro_s, ego_length, ego_width)
             c_s = (self.conflicts(polys, obstacles) if mask is None
                    else _without(*self.conflict_hits(polys, obstacles), mask))
-            if not c_s[0, :self.n_hard].any():
+            if not c_s[0, :self.n_hard].any() and not self.stalls(ro_s.states[0],
+                                                                  ro.states[best]):
                 kind, chosen, pick = "smoothed", ro_s, 0
         return Plan(chosen.controls[pick], chosen.states[pick], int(lane_idx[best]), kind,
                     blocked, blocked_true, hulls_now, hulls_end, float(risk[best]), ro.states,
@@ -522,6 +523,17 @@ class Planner:
                                float((lo[ok, 0] - x0 - length / 2 - self.cfg.gap_margin).min()))
         return s_max
 
+    def stalls(self, smoothed: np.ndarray, candidate: np.ndarray) -> bool:
+        """Whether a smoothed trajectory (K + 1, 4) stands still over the committed steps
+        (less than :data:`STALL_M` of travel) where its candidate moves (at least four
+        times that; from standstill at 2 m/s^2 it covers 0.64 m in a 0.8 s commit). The QP keeps a gap to every car in the ego's band, and a stopped ego
+        cannot leave the band of a stopped car just ahead without moving: taking that
+        profile every plan would hold it there, though its candidate, which passed the
+        collision checks, pulls out."""
+        n = self.K if self.commit is None else self.commit
+        return bool(smoothed[n, 0] - smoothed[0, 0] < STALL_M
+                    and candidate[n, 0] - candidate[0, 0] >= 4.0 * STALL_M)
+
     def _brake(self, ego, length, lanes_y, decel, kind, blocked, blocked_true, hulls_now,
                hulls_end, candidates) -> Plan:
         lane = int(np.argmin(np.abs(lanes_y - ego[1])))
@@ -537,6 +549,11 @@ class Planner:
         none = Hulls.empty(self.cfg.p, self.cfg.hull)
         return self._brake(ego, length, lanes_y, self.cfg.brake_comfort, "brake", empty,
                            None, none, none, np.zeros((0, self.K + 1, 4)))
+
+
+#: Travel [m] over the committed steps under which a smoothed profile counts as standing
+#: still (:meth:`Planner.stalls`).
+STALL_M = 0.1
 
 
 def braking_envelope(steps: list[Hulls], predictions: list[UncertainBoxes],

@@ -467,3 +467,21 @@ def test_lead_brake_needs_contingency_and_a_positive_rate():
     with pytest.raises(ValueError, match="contingency"):
         PlannerConfig(lead_brake=8.0)
     assert PlannerConfig(contingency_s=0.8, lead_brake=8.0).lead_brake == 8.0
+
+
+def test_a_stopped_ego_behind_a_stopped_car_pulls_out():
+    """The ego stands 1.4 m behind a stopped car, the lanes beside it free. Leaving the
+    lane is collision-free, but the speed QP keeps a 2 m gap to any car in the ego's
+    band, which the ego cannot leave without moving: the smoothed profile stands still
+    and, taken every plan, held the ego there for good. A smoothed profile that stalls
+    where its candidate moves is not taken: the ego moves off."""
+    env = EnvConfig()
+    ego = np.array([0.0, -4.0, 0.0, 0.0])
+    cfg = PlannerConfig(hull="joint", p=0.95, brake_max=8.0, contingency_s=0.8)
+    planner = Planner(cfg, env)
+    wall = _predictions(planner, np.array([[6.4, -4.0]]), np.array([[0.0, 0.0]]), std=0.05)
+    plan = planner.plan(ego, 5.0, 2.0, LANES, wall)
+    assert plan.kind == "candidate" and plan.controls[0, 0] > 0.0  # it moves off
+    # not stalled: a QP profile that moves is still taken
+    free = _predictions(planner, np.array([[60.0, -4.0]]), np.array([[0.0, 0.0]]), std=0.05)
+    assert Planner(cfg, env).plan(ego, 5.0, 2.0, LANES, free).kind == "smoothed"
