@@ -526,10 +526,12 @@ class Planner:
     def stalls(self, smoothed: np.ndarray, candidate: np.ndarray) -> bool:
         """Whether a smoothed trajectory (K + 1, 4) stands still over the committed steps
         (less than :data:`STALL_M` of travel) where its candidate moves (at least four
-        times that; from standstill at 2 m/s^2 it covers 0.64 m in a 0.8 s commit). The QP keeps a gap to every car in the ego's band, and a stopped ego
-        cannot leave the band of a stopped car just ahead without moving: taking that
-        profile every plan would hold it there, though its candidate, which passed the
-        collision checks, pulls out."""
+        times that; from standstill at 2 m/s^2 it covers 0.64 m in a 0.8 s commit).
+
+        The QP keeps a gap to every car in the ego's band, and a stopped ego cannot
+        leave the band of a stopped car just ahead without moving: taking that profile
+        every plan would hold it there, though its candidate, which passed the collision
+        checks, pulls out."""
         n = self.K if self.commit is None else self.commit
         return bool(smoothed[n, 0] - smoothed[0, 0] < STALL_M
                     and candidate[n, 0] - candidate[0, 0] >= 4.0 * STALL_M)
