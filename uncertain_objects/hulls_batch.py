@@ -288,16 +288,7 @@ class Hulls(Sequence):
         fill = v[np.arange(len(v)), first][:, None, :]
         pts = np.where(ok[..., None], pts, fill)
         cv, cc = convex_hulls(pts)
-        # a sliver too thin for a polygon (the hull only touches the half-plane) keeps
-        # the hull as it was
-        k = max(cv.shape[1], self.vertices.shape[1])
-        out = np.concatenate([self.vertices, np.repeat(self.vertices[:, -1:],
-                              k - self.vertices.shape[1], axis=1)], axis=1)
-        cv = np.concatenate([cv, np.repeat(cv[:, -1:], k - cv.shape[1], axis=1)], axis=1)
-        counts = self.counts.copy()
-        idx = np.flatnonzero(clip)
-        out[idx], counts[idx] = cv, cc
-        return Hulls._trusted(out, counts, self.p, self.method, self.levels.copy(), self.boxes)
+        return self._with_rows(np.flatnonzero(clip), cv, cc)
 
     def stretched(self, direction, lengths) -> Hulls:
         """Hull i swept along ``direction`` by ``lengths[i]``: its Minkowski sum with the
@@ -329,14 +320,19 @@ class Hulls(Sequence):
         v = self.vertices[move]
         pts = np.concatenate([v, v + ln[move, None, None] * u], axis=1)
         cv, cc = convex_hulls(pts)
-        k = max(cv.shape[1], self.vertices.shape[1])
+        return self._with_rows(np.flatnonzero(move), cv, cc)
+
+    def _with_rows(self, idx: np.ndarray, verts: np.ndarray, counts: np.ndarray) -> Hulls:
+        """These hulls with rows ``idx`` replaced by padded vertices (len(idx), K', 2) and
+        their counts; method, levels and boxes kept."""
+        k = max(verts.shape[1], self.vertices.shape[1])
         out = np.concatenate([self.vertices, np.repeat(self.vertices[:, -1:],
                               k - self.vertices.shape[1], axis=1)], axis=1)
-        cv = np.concatenate([cv, np.repeat(cv[:, -1:], k - cv.shape[1], axis=1)], axis=1)
-        counts = self.counts.copy()
-        idx = np.flatnonzero(move)
-        out[idx], counts[idx] = cv, cc
-        return Hulls._trusted(out, counts, self.p, self.method, self.levels.copy(), self.boxes)
+        verts = np.concatenate([verts, np.repeat(verts[:, -1:], k - verts.shape[1], axis=1)],
+                               axis=1)
+        n = self.counts.copy()
+        out[idx], n[idx] = verts, counts
+        return Hulls._trusted(out, n, self.p, self.method, self.levels.copy(), self.boxes)
 
     @staticmethod
     def stack_padded(batches: Sequence[Hulls]) -> tuple[np.ndarray, np.ndarray]:
