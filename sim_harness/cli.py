@@ -112,6 +112,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--brake-max", type=float_in(0.0, 8.0, lo_open=True), default=5.0,
                    metavar="A", help="the planner's full deceleration [m/s^2] (hard stops, "
                    "contingency fallbacks, emergencies; at most the actuator's 8; default 5)")
+    p.add_argument("--fallback-brake", type=float_in(0.0, 8.0, lo_open=True), default=None,
+                   metavar="A", help="with --contingency: the fallbacks' deceleration [m/s^2], "
+                   "at most --brake-max (default: --brake-max); below it the hard stop and the "
+                   "emergency keep the rest in reserve")
     p.add_argument("--lead-brake", type=float_in(0.0, 15.0, lo_open=True), default=None,
                    metavar="A", help="with --contingency: check the fallbacks against every "
                    "other vehicle braking at up to A m/s^2 from now to standstill (each "
@@ -190,6 +194,7 @@ def _base_config(args: argparse.Namespace, scenario: str = "cruise"):
                           ignore_unavoidable_beside=args.ignore_beside,
                           contingency_s=args.contingency, brake_max=args.brake_max,
                           forward_only=args.forward_only, lead_brake=args.lead_brake,
+                          fallback_brake=args.fallback_brake,
                           lane_value_s=args.lane_value)
     except ValueError as exc:
         raise CommandError(str(exc)) from None

@@ -320,6 +320,13 @@ class PlannerConfig:
         ahead of the rear of its hull now (:func:`sim_harness.planner.forward_only`):
         vehicles never reverse, so the clip keeps the plan's union bound and removes
         the backward tail of a stopped car's forecast hull.
+    fallback_brake : the deceleration [m/s^2] of the contingency fallbacks and of the
+        stopping reach they are checked with (None, default: ``brake_max``); between
+        ``brake_comfort`` and ``brake_max``. Below ``brake_max`` it keeps a reserve: a
+        plan is accepted only if the ego can still stop at this rate, while the hard
+        stop and the emergency brake at ``brake_max``, so a fallback that stops being
+        clear (a lane it swerves into fills, a forecast is wrong) leaves harder braking
+        to fall back on (docs/design.md, "Contingency checks").
     lead_brake : with contingency checks, the deceleration [m/s^2] every other vehicle
         is assumed able to brake at from now to standstill when the fallbacks are
         checked (None, default: the forecast as it is). Each object's hull at a check
@@ -361,6 +368,7 @@ class PlannerConfig:
     lane_value_s: float = 0.0
     forward_only: bool = False
     lead_brake: float | None = None
+    fallback_brake: float | None = None
 
     def __post_init__(self) -> None:
         _choice("hull", self.hull, HULL_METHODS)
@@ -387,12 +395,22 @@ class PlannerConfig:
         if self.brake_max > -ACCEL_RANGE[0] or self.brake_max < self.brake_comfort:
             raise ValueError(f"brake_max must lie in [brake_comfort {self.brake_comfort:g}, "
                              f"{-ACCEL_RANGE[0]:g}] (the actuator's), got {self.brake_max!r}")
+        if self.fallback_brake is not None and not (
+                self.brake_comfort <= self.fallback_brake <= self.brake_max):
+            raise ValueError(f"fallback_brake must lie in [brake_comfort {self.brake_comfort:g}, "
+                             f"brake_max {self.brake_max:g}], got {self.fallback_brake!r}")
         if self.hard_horizon_s is not None:
             _positive("hard_horizon_s", self.hard_horizon_s)
         if not (self.far_conflict_cost >= 0):
             raise ValueError(f"far_conflict_cost must be >= 0, got {self.far_conflict_cost!r}")
         if self.replan_every < 1:
             raise ValueError(f"replan_every must be >= 1, got {self.replan_every!r}")
+
+
+def fallback_decel(planner: PlannerConfig) -> float:
+    """The contingency fallbacks' deceleration [m/s^2]: ``fallback_brake``, else
+    ``brake_max``."""
+    return planner.brake_max if planner.fallback_brake is None else planner.fallback_brake
 
 
 def contingency_steps(planner: PlannerConfig, dt: float) -> int | None:

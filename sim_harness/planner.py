@@ -19,7 +19,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from sim_harness.config import EnvConfig, PlannerConfig, contingency_steps
+from sim_harness.config import EnvConfig, PlannerConfig, contingency_steps, fallback_decel
 from sim_harness.controller import Rollout, fallback_profile, rollout, speed_profile
 from sim_harness.risk_allocation import horizon_levels
 from sim_harness.speed_qp import NO_GAP, SpeedQP
@@ -161,14 +161,15 @@ class Planner:
         """How far ahead of its front the checked footprint reaches [m], per fine step of
         speeds v (C, F) [m/s]: ``headway_s`` times the speed; with contingency checks
         zero, except in the last check interval, where it is the fallback's stopping
-        distance ``v^2 / (2 brake_max)`` (the fallback has not stopped by the horizon's
-        end when it started fast)."""
+        distance ``v^2 / (2 a)``, ``a`` its deceleration (:func:`~sim_harness.config.
+        fallback_decel`; the fallback has not stopped by the horizon's end when it
+        started fast)."""
         v = np.maximum(v, 0.0)
         if self.commit is None:
             return self.cfg.headway_s * v
         m = self.check_every * self.env.substeps
         last = np.arange(v.shape[-1]) >= (self.J - 1) * m
-        return np.where(last, v * v / (2.0 * self.cfg.brake_max), 0.0)
+        return np.where(last, v * v / (2.0 * fallback_decel(self.cfg)), 0.0)
 
     def object_swept(self, hulls: list[Hulls]) -> list[Hulls]:
         """Per check interval j: each object's hulls at j and j + 1 together
@@ -236,7 +237,7 @@ class Planner:
         with contingency checks each one's fallback (:func:`fallback_profile`)."""
         if self.commit is None:
             return v_ref
-        return fallback_profile(v_ref, self.commit, self.dt, self.cfg.brake_max)
+        return fallback_profile(v_ref, self.commit, self.dt, fallback_decel(self.cfg))
 
     def candidates(self, ego: np.ndarray, lanes_y: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

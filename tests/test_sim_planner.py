@@ -485,3 +485,29 @@ def test_a_stopped_ego_behind_a_stopped_car_pulls_out():
     # not stalled: a QP profile that moves is still taken
     free = _predictions(planner, np.array([[60.0, -4.0]]), np.array([[0.0, 0.0]]), std=0.05)
     assert Planner(cfg, env).plan(ego, 5.0, 2.0, LANES, free).kind == "smoothed"
+
+
+def test_fallback_brake_keeps_a_reserve_for_the_hard_stop():
+    """A stopped car whose rear is 63.5 m ahead of the ego's front, the ego at 25 m/s,
+    0.8 s commit. Keeping the speed and then braking at 8 m/s^2 stops 59.1 m on: clear;
+    braking at 6 m/s^2 needs 72.1 m: blocked with a 6 m/s^2 fallback. The hard stop
+    brakes at brake_max = 8 from now (39.1 m) and stays clear either way."""
+    env = EnvConfig()
+    ego = np.array([0.0, -4.0, 0.0, 25.0])
+
+    def planner(**kw):
+        return Planner(PlannerConfig(hull="joint", p=0.95, speed_deltas=(0.0,), brake_max=8.0,
+                                     contingency_s=0.8, **kw), env)
+
+    full, reserve = planner(), planner(fallback_brake=6.0)
+    wall = _predictions(full, np.array([[68.5, -4.0]]), np.array([[0.0, 0.0]]), std=0.05)
+    keep, hard = 0, -1  # the ego's lane first, the hard stop last
+    a, b = full.plan(ego, 5.0, 2.0, LANES, wall), reserve.plan(ego, 5.0, 2.0, LANES, wall)
+    assert not a.blocked[keep] and b.blocked[keep]
+    assert not a.blocked[hard] and not b.blocked[hard]
+    fine = np.full((1, reserve.J * reserve.check_every * env.substeps + 1), 12.0)
+    assert reserve.reach(fine)[0, -1] == pytest.approx(12.0)  # 12^2 / (2 * 6)
+    assert full.reach(fine)[0, -1] == pytest.approx(9.0)  # 12^2 / (2 * 8)
+    for bad in (2.0, 9.0):  # under the comfortable rate, over brake_max
+        with pytest.raises(ValueError, match="fallback_brake"):
+            PlannerConfig(brake_max=8.0, fallback_brake=bad)
