@@ -182,6 +182,12 @@ def test_cli_scene_defaults_to_the_scenarios_and_options_override():
     assert rss.planner.lead_brake == 8.0
     with pytest.raises(CommandError, match="lead_brake needs contingency"):
         _base_config(_args("--lead-brake", "8"), "cruise")
+    # the fallbacks' deceleration: at most --brake-max
+    assert cruise.planner.fallback_brake is None
+    rb = _base_config(_args("--brake-max", "8", "--fallback-brake", "6"), "cruise")
+    assert rb.planner.fallback_brake == 6.0 and rb.planner.brake_max == 8.0
+    with pytest.raises(CommandError, match="fallback_brake"):
+        _base_config(_args("--fallback-brake", "6"), "cruise")  # over the default 5
 
 
 def _row(scenario, hull, seed, distance, pairs, missed, alarms, events=0, hits=0,
