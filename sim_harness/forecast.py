@@ -44,8 +44,18 @@ def braking_displacement(v: np.ndarray, a: np.ndarray, t: float) -> np.ndarray:
     a = np.asarray(a, dtype=np.float64)
     brake = (a < -BRAKING_THRESHOLD) & (v > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        te = np.where(brake, np.minimum(t, v / -a), t)
-    return np.where(brake, v * te + 0.5 * a * te * te, v * t)
+        return np.where(brake, stopping_travel(v, np.where(brake, -a, 1.0), t), v * t)
+
+
+def stopping_travel(v: np.ndarray, decel, t: float) -> np.ndarray:
+    """Distance [m] covered in ``t`` [s] from speeds v [m/s] braking at ``decel``
+    [m/s^2] (> 0; one or per speed) down to standstill.
+
+    >>> stopping_travel(np.array([20.0, 4.0]), 8.0, 1.0).tolist()
+    [16.0, 1.0]
+    """
+    te = np.minimum(t, v / decel)
+    return v * te - 0.5 * decel * te * te
 
 
 def predict_tracks(tracks: Tracks, times: np.ndarray, process_noise,

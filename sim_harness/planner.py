@@ -21,6 +21,7 @@ import numpy as np
 
 from sim_harness.config import EnvConfig, PlannerConfig, contingency_steps, fallback_decel
 from sim_harness.controller import Rollout, fallback_profile, rollout, speed_profile
+from sim_harness.forecast import stopping_travel
 from sim_harness.risk_allocation import horizon_levels
 from sim_harness.speed_qp import NO_GAP, SpeedQP
 from uncertain_objects import CollisionChecker, Hulls, UncertainBoxes, confidence_hulls, risk_bound
@@ -341,8 +342,10 @@ class Planner:
         ends, mid = self.step_hulls(predictions, near)
         steps = [ends[0][near]] + mid + [ends[1][near]]
         if self.cfg.lead_brake is not None and near:
-            steps = braking_envelope(steps, [b[near] for b in predictions],
-                                     self.check_times, self.cfg.lead_brake)
+            x = np.stack([b.mean[near, 0] for b in predictions])
+            vel = predictions[0].velocity
+            v = vel[near, 0] if vel is not None else (x[1] - x[0]) / self.check_times[1]
+            steps = braking_envelope(steps, x, v, self.check_times, self.cfg.lead_brake)
         if self.cfg.forward_only and near:
             steps = forward_only(steps)
         obstacles = self.object_swept(steps)
@@ -559,43 +562,30 @@ class Planner:
 STALL_M = 0.1
 
 
-def braking_envelope(steps: list[Hulls], predictions: list[UncertainBoxes],
-                     times: np.ndarray, decel: float) -> list[Hulls]:
+def braking_envelope(steps: list[Hulls], x: np.ndarray, v: np.ndarray, times: np.ndarray,
+                     decel: float) -> list[Hulls]:
     """Each object's hulls at the check times, stretched back along the road by how far
     short of its forecast it would be, braking at ``decel`` [m/s^2] from now to
     standstill: ``max(d_forecast(t) - d_brake(t), 0)``, ``d_forecast`` the forecast
     mean's along-road travel since now, ``d_brake`` the travel of its speed now braked
-    at ``decel`` (:func:`stopping_travel`).
+    at ``decel`` (:func:`~sim_harness.forecast.stopping_travel`).
 
     A stretched hull holds the footprint whenever the forecast hull holds the footprint
     the vehicle would have without braking that hard, so checked against these the
     contingency fallback stays clear of a lead braking at up to ``decel`` at any
-    moment (docs/design.md, "Leads that brake"). Predictions: the tracks' boxes at the
-    check ``times`` (the same objects as ``steps``).
+    moment (docs/design.md, "Leads that brake"). ``x``: (J + 1, M) the forecast means'
+    along-road positions at the check ``times``; ``v``: (M,) speeds now (the objects of
+    ``steps``).
     """
-    x0 = predictions[0].mean[:, 0]
-    vel = predictions[0].velocity
-    v = np.maximum(vel[:, 0] if vel is not None
-                   else (predictions[1].mean[:, 0] - x0) / float(times[1]), 0.0)
+    v = np.maximum(v, 0.0)
     out = []
-    for h, b, t in zip(steps, predictions, times):
+    for h, xj, t in zip(steps, x, times):
         if t <= 0:
             out.append(h)
             continue
-        short = b.mean[:, 0] - x0 - stopping_travel(v, float(decel), float(t))
+        short = xj - x[0] - stopping_travel(v, float(decel), float(t))
         out.append(h.stretched((-1.0, 0.0), np.maximum(short, 0.0)))
     return out
-
-
-def stopping_travel(v: np.ndarray, decel: float, t: float) -> np.ndarray:
-    """Distance [m] covered in ``t`` [s] from speeds v [m/s] braking at ``decel``
-    [m/s^2] down to standstill.
-
-    >>> stopping_travel(np.array([20.0, 4.0]), 8.0, 1.0).tolist()
-    [16.0, 1.0]
-    """
-    te = np.minimum(t, v / decel)
-    return v * te - 0.5 * decel * te * te
 
 
 def forward_only(steps: list[Hulls]) -> list[Hulls]:

@@ -443,7 +443,7 @@ def test_braking_envelope_stretches_back_by_the_braking_shortfall():
                                        velocity=[[20.0, 0.0], [0.0, 0.0]], frame="road")
              for xi in x]
     hulls = [confidence_hulls(b, 0.9, "median") for b in preds]
-    out = braking_envelope(hulls, preds, times, 8.0)
+    out = braking_envelope(hulls, x, np.array([20.0, 0.0]), times, 8.0)
     assert out[0] is hulls[0]
     for j, short in ((1, 4.0), (2, 35.0)):
         lo, hi = out[j].bounds
@@ -456,7 +456,8 @@ def test_braking_envelope_stretches_back_by_the_braking_shortfall():
     hard = [UncertainBoxes.from_poses([xi], [0.0], [0.0], 5.0, 2.0, velocity=[[20.0, 0.0]],
                                       frame="road") for xi in (10.0, 25.0, 30.0)]
     hh = [confidence_hulls(b, 0.9, "median") for b in hard]
-    for a, b in zip(braking_envelope(hh, hard, times, 8.0), hh):
+    for a, b in zip(braking_envelope(hh, np.array([[10.0], [25.0], [30.0]]), np.array([20.0]),
+                                     times, 8.0), hh):
         np.testing.assert_allclose(a.vertices[0, :4], b.vertices[0, :4])
 
 
