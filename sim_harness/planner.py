@@ -24,7 +24,7 @@ from sim_harness.controller import Rollout, fallback_profile, rollout, speed_pro
 from sim_harness.forecast import stopping_travel
 from sim_harness.risk_allocation import horizon_levels
 from sim_harness.speed_qp import NO_GAP, SpeedQP
-from uncertain_objects import CollisionChecker, Hulls, UncertainBoxes, confidence_hulls, risk_bound
+from uncertain_objects import CollisionChecker, Hulls, UncertainBoxes, confidence_hulls, risk_bounds
 from uncertain_objects.boxes import box_corners
 from uncertain_objects.polygons import convex_hulls
 
@@ -403,9 +403,8 @@ class Planner:
             # The best few safe candidates are also scored by the union bound on their
             # collision probability under the objects' predicted distributions.
             top = np.argsort(-score, kind="stable")[: self.cfg.risk_top_k]
-            for i in top:
-                risk[safe[i]] = self._risk(ro.states[safe[i]], ego_length, ego_width,
-                                           [b[near] for b in predictions])
+            risk[safe[top]] = self._risks(ro.states[safe[top]], ego_length, ego_width,
+                                          [b[near] for b in predictions])
             score = score.copy()
             score[top] -= self.cfg.risk_weight * risk[safe[top]]
             score[np.setdiff1d(np.arange(score.size), top)] = -np.inf
@@ -459,17 +458,18 @@ class Planner:
         reach = np.where(ahead, np.maximum(gap, 0.0) + v[None, :] * t2, np.inf)
         return np.minimum(free, reach.min(axis=1))
 
-    def _risk(self, states: np.ndarray, length: float, width: float,
-              predictions: list[UncertainBoxes]) -> float:
-        """``uncertain_objects.risk_bound`` of one trajectory (K + 1, 4) at the check times
-        (for calibrated hulls, under the calibrator's scaled covariances)."""
-        s = states[:: self.check_every]
-        ego = box_corners(s[:, 0], s[:, 1], s[:, 2], length, width)
+    def _risks(self, states: np.ndarray, length: float, width: float,
+               predictions: list[UncertainBoxes]) -> np.ndarray:
+        """``uncertain_objects.risk_bounds`` of trajectories (C, K + 1, 4) at the check
+        times, in one search (for calibrated hulls, under the calibrator's scaled
+        covariances)."""
+        s = states[:, :: self.check_every]
+        egos = [box_corners(t[:, 0], t[:, 1], t[:, 2], length, width) for t in s]
         if self.cfg.hull == "calibrated" and hasattr(self.calibrator, "at"):
             predictions = [self.calibrator.at(j).apply(b) for j, b in enumerate(predictions)]
         elif self.calibrator is not None and self.cfg.hull == "calibrated":
             predictions = [self.calibrator.apply(b) for b in predictions]
-        return float(risk_bound(ego, predictions, swept=True))
+        return risk_bounds(egos, predictions, swept=True)
 
     def _near(self, corners: np.ndarray, ro: Rollout) -> list[int]:
         """Objects whose footprints (J + 1, N, 4, 2) come within reach of any candidate

@@ -15,6 +15,7 @@ from uncertain_objects import (
     collision_probability_bound,
     confidence_hull,
     risk_bound,
+    risk_bounds,
     sample_footprints,
 )
 from uncertain_objects.boxes import box_corners
@@ -274,3 +275,48 @@ def test_bad_arguments():
         risk_bound([ego, ego], [[box]])
     with pytest.raises(ValueError, match=r"predictions\[0\]"):
         risk_bound([ego], [[ego]])
+
+
+def _plans(rng, n, steps):
+    """n straight plans of a 4.5 x 1.9 m ego at random lateral offsets and speeds."""
+    out = []
+    for _ in range(n):
+        x = rng.uniform(-5, 15) + rng.uniform(0, 6) * np.arange(steps)
+        y = np.full(steps, rng.uniform(-6, 6))
+        out.append(box_corners(x, y, rng.uniform(-0.2, 0.2), 4.5, 1.9))
+    return out
+
+
+def test_risk_bounds_equal_one_risk_bound_per_plan():
+    """Hard cases among the objects (singular, zero and huge variances, correlated
+    groups, one object that the median box already overlaps, an empty step) and plans
+    from well clear to touching: every plan's entry is its own ``risk_bound``, for both
+    splits and with and without sweeping."""
+    rng = np.random.default_rng(71)
+    names = ["zero_variance", "singular_heading", "correlated_xy", "full_cov_cross_group",
+             "from_pose_car", "from_pose_pedestrian", "huge_variance", "heading_near_0"]
+    objs = [CATALOGUE[k] for k in names]
+    steps = 4
+    preds = [[objs[(t + k) % len(objs)] for k in range(3 + t % 2)] for t in range(steps - 1)]
+    preds.append([])
+    plans = _plans(rng, 12, steps)
+    plans.append(box_corners(np.full(steps, 14.0), np.full(steps, -3.5), 2.5, 4.5, 1.9))
+    for split in ("best", "equal"):
+        for swept in (True, False):
+            many = risk_bounds(plans, preds, swept=swept, split=split)
+            one = np.array([risk_bound(p, preds, swept=swept, split=split) for p in plans])
+            # the same per-pair searches; only the order of the sums differs
+            np.testing.assert_allclose(many, one, rtol=1e-12, atol=0)
+    assert many[-1] == 1.0  # the plan standing on the car's median box
+    assert 0.0 < many.min() < 1e-3 and np.ptp(many) > 0.5  # the plans differ
+
+
+def test_risk_bounds_edges():
+    box = CATALOGUE["from_pose_car"]
+    ego = box.corners() + [30, 0]
+    assert risk_bounds([], [[box]]).shape == (0,)
+    np.testing.assert_array_equal(risk_bounds([[ego], [ego]], [[]]), [0.0, 0.0])
+    with pytest.raises(ValueError, match=r"ego_trajectories\[1\]"):
+        risk_bounds([[ego], [ego, ego]], [[box]])
+    with pytest.raises(ValueError, match="rtol"):
+        risk_bounds([[ego]], [[box]], rtol=-1)

@@ -29,6 +29,7 @@ from uncertain_objects.probability import (
     collision_probability_bound,
     collision_probability_bounds,
     risk_bound,
+    risk_bounds,
     risk_terms,
 )
 from uncertain_objects.sampling import sample_footprints
@@ -68,6 +69,7 @@ __all__ = [
     "predict",
     "rectangle_footprint",
     "risk_bound",
+    "risk_bounds",
     "risk_terms",
     "sample_footprints",
     "total_variance",

@@ -18,7 +18,8 @@ footprint is
   ego and the object's parameters gives a bound, so the least of them is one), never
   above the equal split's. The bound holds exactly as far as the sets' proven
   probabilities do;
-- summed over a plan by :func:`risk_bound` (union bound over objects and time steps).
+- summed over a plan by :func:`risk_bound` (union bound over objects and time steps),
+  and over several plans at once by :func:`risk_bounds`.
 """
 
 from __future__ import annotations
@@ -377,6 +378,60 @@ def risk_terms(ego_trajectory: Sequence | np.ndarray, predictions: Sequence,
         ``collision_probability_bound`` of step t's ego set against each object.
     """
     return _risk_terms(ego_trajectory, predictions, swept, rtol, cap=None, split=split)
+
+
+def risk_bounds(ego_trajectories: Sequence, predictions: Sequence, swept: bool = True,
+                rtol: float = 0.01, split: str = "best") -> np.ndarray:
+    """:func:`risk_bound` of several plans against the same predictions, in one search.
+
+    A planner scoring C candidate trajectories meets the same objects at the same time
+    steps in each; bounding all C x (objects x steps) pairs in one vectorised search
+    costs far less than C calls. Each entry equals ``risk_bound(ego_trajectories[c],
+    predictions, swept, rtol, split)``: every pair's search is its own, and a sum that
+    :func:`risk_bound` stops early at 1 is 1 here too.
+
+    Parameters
+    ----------
+    ego_trajectories : sequence of C plans, each as ``ego_trajectory`` of
+        :func:`risk_bound` (T footprints, the same T for all).
+    predictions, swept, rtol, split : as in :func:`risk_bound`.
+
+    Returns
+    -------
+    numpy.ndarray, shape (C,)
+        Each plan's ``min(1, sum of its per-object, per-step bounds)``.
+
+    Examples
+    --------
+    >>> b = UncertainBox([20, 0, np.log(4), np.log(2), 0, 1], var=[0.5, 0.5, 0, 0, 0, 0])
+    >>> far = np.array([[[x - 2, -1], [x + 2, -1], [x + 2, 1], [x - 2, 1]] for x in (0.0, 5.0)])
+    >>> near = far + [12.0, 0.0]
+    >>> r = risk_bounds([far, near], [[b], [b]])
+    >>> bool(r[0] < 1e-6), bool(r[1] == 1.0)
+    (True, True)
+    """
+    rtol = _check_rtol(rtol)
+    split = _check_split(split)
+    plans = list(ego_trajectories)
+    if not plans:
+        return np.zeros(0)
+    sets = [_trajectory_sets(tr, swept) for tr in plans]
+    preds = list(predictions)
+    for c, s in enumerate(sets):
+        if len(s) != len(preds):
+            raise ValueError(f"predictions has {len(preds)} time steps, "
+                             f"ego_trajectories[{c}] {len(s)}")
+    batches = [_as_batch(step, f"predictions[{t}]") for t, step in enumerate(preds)]
+    counts = [len(b) for b in batches]
+    n_pairs = sum(counts)
+    if n_pairs == 0:
+        return np.zeros(len(plans))
+    egos = _pad([s[t] for s in sets for t, n in enumerate(counts) for _ in range(n)])
+    mean = np.concatenate([b.mean for b in batches if len(b)])
+    cov = np.concatenate([b.cov for b in batches if len(b)])
+    c = len(plans)
+    flat = _split_bounds(egos, np.tile(mean, (c, 1)), np.tile(cov, (c, 1, 1)), rtol, split)
+    return np.minimum(1.0, flat.reshape(c, n_pairs).sum(axis=1))
 
 
 def risk_bound(ego_trajectory: Sequence | np.ndarray, predictions: Sequence,
