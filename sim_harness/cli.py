@@ -124,6 +124,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--forward-only", action="store_true",
                    help="clip each object's later hulls to ahead of the rear of its hull "
                    "now (vehicles never reverse)")
+    p.add_argument("--lattice", action="store_true",
+                   help="plan over the finer lattice: target speeds every 1 m/s, lane "
+                   "changes over 3, 4 and 5 s, an IDM follower (default: -5, 0, +5 m/s "
+                   "in each lane)")
     p.add_argument("--lane-value", type=float_in(0.0, 60.0), default=0.0, metavar="S",
                    help="also score each candidate by the distance it could cover in its "
                    "target lane in S seconds after the horizon, up to the lane's nearest "
@@ -195,7 +199,7 @@ def _base_config(args: argparse.Namespace, scenario: str = "cruise"):
                           contingency_s=args.contingency, brake_max=args.brake_max,
                           forward_only=args.forward_only, lead_brake=args.lead_brake,
                           fallback_brake=args.fallback_brake,
-                          lane_value_s=args.lane_value)
+                          lane_value_s=args.lane_value, lattice=args.lattice)
     except ValueError as exc:
         raise CommandError(str(exc)) from None
     tracker = replace(base.tracker, forecast=_forecast(args.forecast, scenario),

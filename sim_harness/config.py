@@ -335,6 +335,14 @@ class PlannerConfig:
         a fallback clear of it brakes clear of a lead that brakes at up to that rate at
         any moment, the responsibility-sensitive-safety assumption on the vehicle
         ahead, which a constant-velocity forecast does not make.
+    lattice : the candidates of :func:`sim_harness.lattice.generate` instead of
+        ``speed_deltas`` x lanes (False, default): target speeds every ``speed_step``
+        m/s within what ``accel_max`` and ``brake_comfort`` reach over the horizon, lane
+        keeping and a change to each neighbouring lane over each of
+        ``lane_change_durations`` [s] (minimum-jerk paths the controller tracks with
+        their heading fed forward), and an IDM follower of the lead in the current lane.
+    speed_step : spacing of the lattice's target speeds [m/s].
+    lane_change_durations : the lattice's lane-change durations [s].
     lane_value_s : time beyond the horizon [s] over which a candidate's end lane is
         valued (0, default: progress within the horizon only). A candidate then scores
         its progress plus the distance it could still cover in that time in its target
@@ -369,9 +377,17 @@ class PlannerConfig:
     forward_only: bool = False
     lead_brake: float | None = None
     fallback_brake: float | None = None
+    lattice: bool = False
+    speed_step: float = 1.0
+    lane_change_durations: tuple[float, ...] = (3.0, 4.0, 5.0)
 
     def __post_init__(self) -> None:
         _choice("hull", self.hull, HULL_METHODS)
+        _positive("speed_step", self.speed_step)
+        durations = tuple(self.lane_change_durations)
+        if not durations or not all(np.isfinite(d) and d > 0 for d in durations):
+            raise ValueError(f"lane_change_durations must be positive durations [s], got "
+                             f"{self.lane_change_durations!r}")
         if self.lead_brake is not None:
             if not (np.isfinite(self.lead_brake) and self.lead_brake > 0):
                 raise ValueError(f"lead_brake must be a positive deceleration [m/s^2], "

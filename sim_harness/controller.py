@@ -59,13 +59,16 @@ def bicycle_step(state: np.ndarray, accel: np.ndarray, steer: np.ndarray, dt: fl
 
 def track_control(state: np.ndarray, y_ref: np.ndarray, v_next: np.ndarray, dt: float,
                   gains: ControllerGains = ControllerGains(),
-                  length: float = 5.0) -> tuple[np.ndarray, np.ndarray]:
+                  length: float = 5.0, yaw_ref: np.ndarray | float = 0.0
+                  ) -> tuple[np.ndarray, np.ndarray]:
     """Controls that steer to the lane line ``y_ref`` and reach speed ``v_next`` in ``dt``.
 
     Parameters
     ----------
-    state : (..., 4) [x, y, yaw, speed]. y_ref : (...) lane centre [m].
+    state : (..., 4) [x, y, yaw, speed]. y_ref : (...) lane centre, or the reference
+        path's offset at the end of the step [m].
     v_next : (...) speed wanted at the end of the step [m/s]. dt : policy step [s].
+    yaw_ref : (...) the reference path's heading [rad], fed forward (0: a lane line).
 
     Returns
     -------
@@ -74,7 +77,7 @@ def track_control(state: np.ndarray, y_ref: np.ndarray, v_next: np.ndarray, dt: 
     _, y, yaw, v = np.moveaxis(state, -1, 0)
     accel = np.clip((v_next - v) / dt, *ACCEL_RANGE)
     vs = np.maximum(v, 1.0)
-    heading_cmd = np.clip(-np.arctan(gains.k_lateral * (y - y_ref) / vs),
+    heading_cmd = np.clip(yaw_ref - np.arctan(gains.k_lateral * (y - y_ref) / vs),
                           -gains.max_heading, gains.max_heading)
     rate = (heading_cmd - yaw) / max(gains.tau_heading, dt)
     sin_beta = np.clip(rate * (length / 2) / vs, -0.7, 0.7)
@@ -99,26 +102,34 @@ class Rollout:
 
 def rollout(state0: np.ndarray, y_ref: np.ndarray, v_ref: np.ndarray, dt: float,
             substeps: int, gains: ControllerGains = ControllerGains(),
-            length: float = 5.0) -> Rollout:
+            length: float = 5.0, yaw_ref: np.ndarray | None = None) -> Rollout:
     """Drive :func:`track_control` through the exact model for K policy steps.
 
     Parameters
     ----------
-    state0 : (4,) or (C, 4) start state. y_ref : (C,) lane centre per trajectory [m].
+    state0 : (4,) or (C, 4) start state. y_ref : (C,) lane centre per trajectory, or
+        (C, K) a reference path's offset at the end of each policy step [m].
     v_ref : (C, K) speed wanted at the end of each policy step [m/s].
     dt : policy step [s]. substeps : integration steps per policy step.
+    yaw_ref : optional (C, K) the reference path's heading per policy step [rad], fed
+        forward to the steering (with a (C, K) ``y_ref``: a lattice lane change).
     """
     v_ref = np.atleast_2d(np.asarray(v_ref, dtype=np.float64))
     c, k = v_ref.shape
     state = np.broadcast_to(np.asarray(state0, dtype=np.float64), (c, 4)).copy()
-    y_ref = np.broadcast_to(np.asarray(y_ref, dtype=np.float64), (c,))
+    y_ref = np.asarray(y_ref, dtype=np.float64)
+    y_ref = np.broadcast_to(np.broadcast_to(y_ref, (c,))[:, None] if y_ref.ndim <= 1
+                            else y_ref, (c, k))
+    yaw_ref = np.zeros((c, k)) if yaw_ref is None else np.broadcast_to(
+        np.asarray(yaw_ref, dtype=np.float64), (c, k))
     states = np.empty((c, k + 1, 4))
     fine = np.empty((c, k * substeps + 1, 4))
     controls = np.empty((c, k, 2))
     states[:, 0] = fine[:, 0] = state
     h = dt / substeps
     for i in range(k):
-        a, s = track_control(state, y_ref, v_ref[:, i], dt, gains, length)
+        a, s = track_control(state, y_ref[:, i], v_ref[:, i], dt, gains, length,
+                             yaw_ref[:, i])
         controls[:, i, 0], controls[:, i, 1] = a, s
         for j in range(substeps):
             state = bicycle_step(state, a, s, h, length)

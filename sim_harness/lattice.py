@@ -6,7 +6,7 @@ neighbouring lane over one of several durations. An IDM-like candidate follows t
 lead vehicle in the current lane. The longitudinal profile reaches the target speed
 at bounded acceleration; the lateral profile is a quintic with zero lateral speed and
 acceleration at both ends (the minimum-jerk lane change). See docs/design.md,
-"planner lattice".
+"Planner lattice".
 
 Road frame: x along the road, y to the left [m], yaw counter-clockwise [rad]. Poses
 are returned at the check times ``dt, 2 dt, ..., T dt`` after now.

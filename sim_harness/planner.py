@@ -1,10 +1,11 @@
 """Sampling planner: lanes x target speeds, FCL checks against swept hulls, a QP speed profile.
 
 Each plan rolls out the tracking controller (:mod:`sim_harness.controller`) for every
-candidate (keep lane, change left, change right, each at a few target speeds) over the
-horizon, sweeps the ego footprint between collision-check times, and checks it against
-the confidence hulls of the tracked objects' predictions, swept between the same times,
-through :class:`uncertain_objects.CollisionChecker`. The best safe candidate's speed
+candidate (keep lane, change left, change right, each at a few target speeds; or the
+finer lattice of :mod:`sim_harness.lattice`) over the horizon, sweeps the ego footprint
+between collision-check times, and checks it against the confidence hulls of the tracked
+objects' predictions, swept between the same times, through
+:class:`uncertain_objects.CollisionChecker`. The best safe candidate's speed
 profile is smoothed by :class:`sim_harness.speed_qp.SpeedQP` under the gaps the hulls
 leave; the smoothed trajectory is rolled out and checked again, and is driven only if it
 is safe (else the raw candidate is). With no safe candidate the ego brakes at full
@@ -20,11 +21,24 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from sim_harness.config import EnvConfig, PlannerConfig, contingency_steps, fallback_decel
-from sim_harness.controller import Rollout, fallback_profile, rollout, speed_profile
+from sim_harness.controller import (
+    ControllerGains,
+    Rollout,
+    fallback_profile,
+    rollout,
+    speed_profile,
+)
 from sim_harness.forecast import stopping_travel
+from sim_harness.lattice import LatticeConfig, generate
 from sim_harness.risk_allocation import horizon_levels
 from sim_harness.speed_qp import NO_GAP, SpeedQP
-from uncertain_objects import CollisionChecker, Hulls, UncertainBoxes, confidence_hulls, risk_bounds
+from uncertain_objects import (
+    CollisionChecker,
+    Hulls,
+    UncertainBoxes,
+    confidence_hulls,
+    risk_bounds,
+)
 from uncertain_objects.boxes import box_corners
 from uncertain_objects.polygons import convex_hulls
 
@@ -240,27 +254,76 @@ class Planner:
             return v_ref
         return fallback_profile(v_ref, self.commit, self.dt, fallback_decel(self.cfg))
 
-    def candidates(self, ego: np.ndarray, lanes_y: np.ndarray
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Target lanes (C,), lane centres (C,) and speed references (C, K).
+    def candidates(self, ego: np.ndarray, lanes_y: np.ndarray,
+                   predictions: list[UncertainBoxes] | None = None
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+        """Target lanes (C,), lateral references (C,) or (C, K), speed references (C, K)
+        and the references' headings (C, K) or None (lane centres).
 
-        Every lane (current, left, right) at every target speed, plus a comfortable
-        stop in the current lane and, last, a stop at full braking (``brake_max``): the
-        choice when a lead brakes harder than the comfortable stop can answer (it makes
-        the least progress, so it is driven only when every gentler candidate is
-        blocked).
+        Every lane (current, left, right) at every target speed (``speed_deltas`` from
+        the current one), or with ``lattice`` the candidates of
+        :func:`sim_harness.lattice.generate` (target speeds every ``speed_step`` m/s,
+        lane keeping and lane changes over each of ``lane_change_durations``, an IDM
+        follower of the lead in the current lane, judged on ``predictions[0]``); then a
+        comfortable stop in the current lane and, last, a stop at full braking
+        (``brake_max``): the choice when a lead brakes harder than the comfortable stop
+        can answer (it makes the least progress, so it is driven only when every
+        gentler candidate is blocked).
         """
         cur = int(np.argmin(np.abs(lanes_y - ego[1])))
+        hard = np.maximum(ego[3] - self.cfg.brake_max * self.dt * np.arange(1, self.K + 1),
+                          0.0)
+        stop = speed_profile(ego[3], np.zeros(1), self.K, self.dt, self.cfg.accel_max,
+                             self.cfg.brake_comfort)
+        if self.cfg.lattice:
+            gap, speed = self._lead(ego, predictions)
+            lat = generate(np.r_[ego[:3], max(float(ego[3]), 0.0)], lanes_y,
+                           self.lattice_config, gap, speed)
+            # Poses every half policy step: the controller steers to the path's offset at
+            # the middle of each step and is fed its heading one heading time constant
+            # after the step's start (it lags the command by about that): within about
+            # 0.1 m of a 3 s lane change at 25 m/s, against 0.6 m fed the step's end.
+            t = np.r_[0.0, lat.times]
+            lead = self.dt * np.arange(self.K) + ControllerGains().tau_heading
+            yaw = np.stack([np.interp(lead, t, np.r_[0.0, row]) for row in lat.poses[:, :, 2]])
+            lane_idx = np.r_[lat.target_lane, cur, cur]
+            y_ref = np.vstack([lat.poses[:, 0::2, 1], np.full((2, self.K), lanes_y[cur])])
+            yaw_ref = np.vstack([yaw, np.zeros((2, self.K))])
+            return lane_idx, y_ref, np.vstack([lat.speed[:, 1::2], stop, hard[None]]), yaw_ref
         lanes = [ln for ln in (cur, cur - 1, cur + 1) if 0 <= ln < lanes_y.size]
         speeds = np.clip(ego[3] + np.asarray(self.cfg.speed_deltas), 0.0, self.cfg.max_speed)
         speeds = np.unique(np.round(speeds, 6))
         lane_idx = np.r_[np.repeat(lanes, speeds.size), cur, cur]
-        targets = np.r_[np.tile(speeds, len(lanes)), 0.0]  # plus: stop in the lane
-        v_ref = speed_profile(ego[3], targets, self.K, self.dt, self.cfg.accel_max,
-                              self.cfg.brake_comfort)
-        hard = np.maximum(ego[3] - self.cfg.brake_max * self.dt * np.arange(1, self.K + 1),
-                          0.0)
-        return lane_idx, lanes_y[lane_idx], np.vstack([v_ref, hard[None]])
+        v_ref = speed_profile(ego[3], np.tile(speeds, len(lanes)), self.K, self.dt,
+                              self.cfg.accel_max, self.cfg.brake_comfort)
+        return lane_idx, lanes_y[lane_idx], np.vstack([v_ref, stop, hard[None]]), None
+
+    @property
+    def lattice_config(self) -> LatticeConfig:
+        """The lattice of the setting: the planner's horizon, half its policy step, its
+        speed limit and comfortable limits, ``speed_step`` and ``lane_change_durations``."""
+        return LatticeConfig(horizon_s=self.K * self.dt, dt=0.5 * self.dt,
+                             speed_step=self.cfg.speed_step, max_speed=self.cfg.max_speed,
+                             accel_max=self.cfg.accel_max, brake=self.cfg.brake_comfort,
+                             lane_change_durations=tuple(self.cfg.lane_change_durations))
+
+    def _lead(self, ego: np.ndarray, predictions: list[UncertainBoxes] | None
+              ) -> tuple[float, float]:
+        """Bumper gap [m] and speed [m/s] of the nearest track ahead whose mean box now is
+        in the ego's lane band (inf, 0 without one)."""
+        if not predictions or len(predictions[0]) == 0:
+            return float("inf"), 0.0
+        b = predictions[0]
+        length, width = self._ego_size
+        dx = b.mean[:, 0] - ego[0]
+        band = np.abs(b.mean[:, 1] - ego[1]) < 0.5 * (width + b.width)
+        gap = dx - 0.5 * (length + b.length)
+        ahead = np.flatnonzero(band & (dx > 0))
+        if ahead.size == 0:
+            return float("inf"), 0.0
+        k = ahead[np.argmin(gap[ahead])]
+        v = 0.0 if b.velocity is None else float(b.velocity[k, 0])
+        return float(max(gap[k], 0.0)), max(v, 0.0)
 
     def hull_options(self) -> dict:
         """The options of :func:`uncertain_objects.confidence_hulls` for the setting."""
@@ -332,9 +395,9 @@ class Planner:
             the blocked-share metric only; they never steer the plan).
         """
         self._ego_size = (ego_length, ego_width)
-        lane_idx, y_ref, v_ref = self.candidates(ego, lanes_y)
+        lane_idx, y_ref, v_ref, yaw_ref = self.candidates(ego, lanes_y, predictions)
         ro = rollout(ego, y_ref, self.checked_profiles(v_ref), self.dt, self.env.substeps,
-                     length=ego_length)
+                     length=ego_length, yaw_ref=yaw_ref)
         ego_polys = self.ego_swept(ro, ego_length, ego_width)
         # Objects within reach, judged on their mean boxes (hulls are built for them only,
         # except now and at the horizon's end, which the metrics score for every track).
@@ -389,7 +452,7 @@ class Planner:
         progress = ro.states[safe, -1, 0] - ego[0]
         if self.commit is not None:  # scored by the candidates themselves
             own = rollout(ego, y_ref[safe], v_ref[safe], self.dt, self.env.substeps,
-                          length=ego_length)
+                          length=ego_length, yaw_ref=_rows(yaw_ref, safe))
             progress = own.states[:, -1, 0] - ego[0]
         held = cur if self.target_lane is None or abs(self.target_lane - cur) > 1 \
             else self.target_lane
@@ -422,7 +485,8 @@ class Planner:
         v_s = self.qp.solve(ego[3], v_ref[best], gaps)
         if v_s is not None:
             ro_s = rollout(ego, y_ref[best:best + 1], self.checked_profiles(v_s[None, :]),
-                           self.dt, self.env.substeps, length=ego_length)
+                           self.dt, self.env.substeps, length=ego_length,
+                           yaw_ref=_rows(yaw_ref, slice(best, best + 1)))
             polys = self.ego_swept(ro_s, ego_length, ego_width)
             c_s = (self.conflicts(polys, obstacles) if mask is None
                    else _without(*self.conflict_hits(polys, obstacles), mask))
@@ -607,3 +671,8 @@ def _without(raw: np.ndarray, per: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """Conflicts (C, J) of :meth:`Planner.conflict_hits` output without the (J, M)
     conflicts in ``mask`` (``raw`` as it is when there are no obstacles)."""
     return (per & ~mask[None]).any(axis=2) if per.shape[2] else raw
+
+
+def _rows(a: np.ndarray | None, idx) -> np.ndarray | None:
+    """``a[idx]``, or None for None."""
+    return None if a is None else a[idx]
