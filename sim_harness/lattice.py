@@ -147,19 +147,28 @@ def speed_profile(v0: float, v_target: np.ndarray, times: np.ndarray, accel_max:
                                                                             dist.shape).copy()
 
 
-def lateral_profile(dy: float, duration: float, times: np.ndarray
+def lateral_profile(dy: float, duration: float, times: np.ndarray, vy0: float = 0.0
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Quintic lane-change offset, lateral speed and acceleration (T,).
 
-    The offset goes from 0 to ``dy`` [m] over ``duration`` [s] and is held after it.
+    The offset goes from 0, at lateral speed ``vy0`` [m/s] and zero lateral
+    acceleration, to ``dy`` [m] at zero lateral speed and acceleration over
+    ``duration`` [s], and is held after it (with ``vy0 = 0`` the minimum-jerk lane
+    change ``dy (10 s^3 - 15 s^4 + 6 s^5)``, ``s = t / duration``).
     """
     if not duration > 0:
         raise ValueError(f"duration must be positive, got {duration!r}")
-    s = np.clip(np.asarray(times, dtype=np.float64) / duration, 0.0, 1.0)
-    inside = (np.asarray(times) < duration).astype(np.float64)
-    y = dy * (10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5)
-    vy = dy * (30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4) / duration * inside
-    ay = dy * (60 * s - 180 * s ** 2 + 120 * s ** 3) / duration ** 2 * inside
+    d = float(duration)
+    # y = vy0 t + c3 t^3 + c4 t^4 + c5 t^5 with y(d) = dy, y'(d) = 0, y''(d) = 0
+    a = np.array([[d ** 3, d ** 4, d ** 5],
+                  [3 * d ** 2, 4 * d ** 3, 5 * d ** 4],
+                  [6 * d, 12 * d ** 2, 20 * d ** 3]])
+    c3, c4, c5 = np.linalg.solve(a, [dy - vy0 * d, -vy0, 0.0])
+    t = np.minimum(np.asarray(times, dtype=np.float64), d)
+    inside = (np.asarray(times) < d).astype(np.float64)
+    y = vy0 * t + c3 * t ** 3 + c4 * t ** 4 + c5 * t ** 5
+    vy = (vy0 + 3 * c3 * t ** 2 + 4 * c4 * t ** 3 + 5 * c5 * t ** 4) * inside
+    ay = (6 * c3 * t + 12 * c4 * t ** 2 + 20 * c5 * t ** 3) * inside
     return y, vy, ay
 
 
@@ -215,8 +224,10 @@ def generate(ego: np.ndarray, lanes_y: np.ndarray, cfg: LatticeConfig | None = N
     -------
     :class:`Candidates`: every target speed with lane keeping, every target speed with
     every lane change to a neighbouring lane over every duration, and the IDM candidate.
-    A lane change starts from the ego's lateral position with zero lateral speed; lane
-    keeping returns to the current lane's centre over the shortest lane-change duration.
+    A lane change starts from the ego's lateral position and lateral speed (speed times
+    the sine of its heading: a plan made during a lane change continues it smoothly);
+    lane keeping returns to the current lane's centre over the shortest lane-change
+    duration.
     Headings follow the path (``atan2`` of lateral over longitudinal speed).
 
     Examples
@@ -238,18 +249,20 @@ def generate(ego: np.ndarray, lanes_y: np.ndarray, cfg: LatticeConfig | None = N
     lane = int(np.argmin(np.abs(lanes_y - ego[1])))
     speeds = target_speeds(float(ego[3]), cfg)
     dist, spd, acc = speed_profile(float(ego[3]), speeds, times, cfg.accel_max, cfg.brake)
+    vy0 = float(ego[3] * np.sin(ego[2]))
     manoeuvres = [(lane, min(cfg.lane_change_durations), "keep")]
     for target in (lane - 1, lane + 1):
         if 0 <= target < lanes_y.size:
             manoeuvres += [(target, d, "change") for d in cfg.lane_change_durations]
     rows = []
     for target, duration, kind in manoeuvres:
-        y, vy, ay = lateral_profile(lanes_y[target] - ego[1], duration, times)
+        y, vy, ay = lateral_profile(lanes_y[target] - ego[1], duration, times, vy0)
         for k, vt in enumerate(speeds):
             rows.append((dist[k], spd[k], acc[k], y, vy, ay, vt, target,
                          0.0 if kind == "keep" else duration, kind))
     d_idm, v_idm, a_idm = idm_profile(float(ego[3]), lead_gap, lead_speed, times, cfg)
-    y, vy, ay = lateral_profile(lanes_y[lane] - ego[1], min(cfg.lane_change_durations), times)
+    y, vy, ay = lateral_profile(lanes_y[lane] - ego[1], min(cfg.lane_change_durations), times,
+                                vy0)
     rows.append((d_idm, v_idm, a_idm, y, vy, ay, np.nan, lane, 0.0, "idm"))
     d, v, a, y, vy, ay = (np.stack([r[i] for r in rows]) for i in range(6))
     yaw = np.arctan2(vy, np.maximum(v, 1e-6))

@@ -285,7 +285,7 @@ class Planner:
             # 0.1 m of a 3 s lane change at 25 m/s, against 0.6 m fed the step's end.
             t = np.r_[0.0, lat.times]
             lead = self.dt * np.arange(self.K) + ControllerGains().tau_heading
-            yaw = np.stack([np.interp(lead, t, np.r_[0.0, row]) for row in lat.poses[:, :, 2]])
+            yaw = np.stack([np.interp(lead, t, np.r_[ego[2], r]) for r in lat.poses[:, :, 2]])
             lane_idx = np.r_[lat.target_lane, cur, cur]
             y_ref = np.vstack([lat.poses[:, 0::2, 1], np.full((2, self.K), lanes_y[cur])])
             yaw_ref = np.vstack([yaw, np.zeros((2, self.K))])

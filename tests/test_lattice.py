@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sim_harness import lattice
-from sim_harness.lattice import LatticeConfig, generate
+from sim_harness.lattice import LatticeConfig, generate, lateral_profile
 
 LANES = np.array([4.0, 0.0, -4.0])  # lane 0 the leftmost
 
@@ -104,3 +104,32 @@ def test_generate_validation():
         generate(np.array([0.0, 0.0, 0.0, -1.0]), LANES)
     with pytest.raises(ValueError, match="lanes_y"):
         generate(np.array([0.0, 0.0, 0.0, 1.0]), np.array([]))
+
+
+@pytest.mark.parametrize("vy0", [0.0, 1.2, -0.8])
+def test_lateral_profile_boundary_conditions(vy0):
+    """Offset 0 at lateral speed vy0 and zero acceleration at the start, dy at rest at
+    the end (finite differences of the offset, and the profile's own speed and
+    acceleration); with vy0 = 0 the minimum-jerk closed form."""
+    d, dy, h = 4.0, -3.7, 1e-4
+    t = np.array([0.0, h, 2 * h, d - 2 * h, d - h, d, d + 1.0])
+    y, vy, ay = lateral_profile(dy, d, t, vy0)
+    assert y[0] == 0.0 and (y[1] - y[0]) / h == pytest.approx(vy0, abs=1e-3)
+    assert (y[2] - 2 * y[1] + y[0]) / h ** 2 == pytest.approx(0.0, abs=1e-2)
+    assert y[5] == pytest.approx(dy, abs=1e-12) and y[6] == pytest.approx(dy, abs=1e-12)
+    assert (y[5] - y[4]) / h == pytest.approx(0.0, abs=1e-3)
+    assert vy[0] == pytest.approx(vy0) and ay[0] == pytest.approx(0.0, abs=1e-12)
+    assert vy[-1] == 0.0 and ay[-1] == 0.0
+    if vy0 == 0.0:
+        s = np.linspace(0, 1, 9)
+        y0, _, _ = lateral_profile(dy, d, s * d)
+        np.testing.assert_allclose(y0, dy * (10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5),
+                                   atol=1e-12)
+
+
+def test_a_plan_during_a_lane_change_continues_it():
+    """An ego moving left at 1.5 m/s: every candidate starts at that lateral speed."""
+    ego = np.array([0.0, -2.0, np.arcsin(1.5 / 20.0), 20.0])
+    c = generate(ego, LANES)
+    first = (c.poses[:, 0, 1] - ego[1]) / c.times[0]
+    np.testing.assert_allclose(first, 1.5, atol=0.25)
