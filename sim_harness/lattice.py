@@ -18,6 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: Least share of a lane change's duration a path is given, however little offset is
+#: left (a re-planned change close to its lane centre still eases in).
+MIN_PACE_FRACTION = 0.25
+
 
 @dataclass(frozen=True)
 class LatticeConfig:
@@ -225,9 +229,11 @@ def generate(ego: np.ndarray, lanes_y: np.ndarray, cfg: LatticeConfig | None = N
     :class:`Candidates`: every target speed with lane keeping, every target speed with
     every lane change to a neighbouring lane over every duration, and the IDM candidate.
     A lane change starts from the ego's lateral position and lateral speed (speed times
-    the sine of its heading: a plan made during a lane change continues it smoothly);
-    lane keeping returns to the current lane's centre over the shortest lane-change
-    duration.
+    the sine of its heading: a plan made during a lane change continues it smoothly)
+    and takes its duration per lane width of offset left (at least
+    :data:`MIN_PACE_FRACTION` of it), so a change re-planned on the way keeps its pace;
+    lane keeping returns to the current lane's centre at the shortest duration's pace.
+    ``duration`` records the pace (the duration of a whole lane width).
     Headings follow the path (``atan2`` of lateral over longitudinal speed).
 
     Examples
@@ -250,19 +256,25 @@ def generate(ego: np.ndarray, lanes_y: np.ndarray, cfg: LatticeConfig | None = N
     speeds = target_speeds(float(ego[3]), cfg)
     dist, spd, acc = speed_profile(float(ego[3]), speeds, times, cfg.accel_max, cfg.brake)
     vy0 = float(ego[3] * np.sin(ego[2]))
+    width = float(np.median(np.abs(np.diff(lanes_y)))) if lanes_y.size > 1 else 4.0
     manoeuvres = [(lane, min(cfg.lane_change_durations), "keep")]
     for target in (lane - 1, lane + 1):
         if 0 <= target < lanes_y.size:
             manoeuvres += [(target, d, "change") for d in cfg.lane_change_durations]
     rows = []
     for target, duration, kind in manoeuvres:
-        y, vy, ay = lateral_profile(lanes_y[target] - ego[1], duration, times, vy0)
+        dy = lanes_y[target] - ego[1]
+        # A duration is a pace, per lane width: a change re-planned halfway keeps its
+        # pace over the half left (a fixed duration from every replan would never end).
+        frac = max(abs(dy) / width, MIN_PACE_FRACTION) if width > 0 else 1.0
+        y, vy, ay = lateral_profile(dy, duration * frac, times, vy0)
         for k, vt in enumerate(speeds):
             rows.append((dist[k], spd[k], acc[k], y, vy, ay, vt, target,
                          0.0 if kind == "keep" else duration, kind))
     d_idm, v_idm, a_idm = idm_profile(float(ego[3]), lead_gap, lead_speed, times, cfg)
-    y, vy, ay = lateral_profile(lanes_y[lane] - ego[1], min(cfg.lane_change_durations), times,
-                                vy0)
+    dy = lanes_y[lane] - ego[1]
+    frac = max(abs(dy) / width, MIN_PACE_FRACTION) if width > 0 else 1.0
+    y, vy, ay = lateral_profile(dy, min(cfg.lane_change_durations) * frac, times, vy0)
     rows.append((d_idm, v_idm, a_idm, y, vy, ay, np.nan, lane, 0.0, "idm"))
     d, v, a, y, vy, ay = (np.stack([r[i] for r in rows]) for i in range(6))
     yaw = np.arctan2(vy, np.maximum(v, 1e-6))

@@ -17,6 +17,7 @@ frames) [m]. Hulls come from :func:`uncertain_objects.confidence_hulls` as one
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -43,8 +44,31 @@ from uncertain_objects.boxes import box_corners
 from uncertain_objects.polygons import convex_hulls
 
 LANE_CHANGE_COST = 3.0  # [m] of progress a lane change must buy
+#: [m] of progress per second a lattice lane change is slower than the fastest pace: the
+#: slower changes are chosen when the fastest is blocked, not for the few centimetres
+#: of progress their smaller heading buys.
+LANE_PACE_COST = 1.0
 FALLBACK_MIN_S = 1.2  # [s] conflict-free time a fallback candidate must keep
 REACH_MARGIN = 15.0  # [m] around the candidates' centres within which objects are checked
+
+
+class References(NamedTuple):
+    """The candidates' references for the tracking controller.
+
+    Attributes
+    ----------
+    lane : (C,) target lane. y : (C,) lane centres, or (C, K) a path's offset at the
+    middle of each policy step [m]. v : (C, K) speeds at the end of each policy step
+    [m/s]. yaw : (C, K) the path's heading fed forward, or None (lane centres) [rad].
+    pace : (C,) seconds a lane change is slower than the lattice's fastest (0 for
+    the others).
+    """
+
+    lane: np.ndarray
+    y: np.ndarray
+    v: np.ndarray
+    yaw: np.ndarray | None
+    pace: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -255,10 +279,8 @@ class Planner:
         return fallback_profile(v_ref, self.commit, self.dt, fallback_decel(self.cfg))
 
     def candidates(self, ego: np.ndarray, lanes_y: np.ndarray,
-                   predictions: list[UncertainBoxes] | None = None
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-        """Target lanes (C,), lateral references (C,) or (C, K), speed references (C, K)
-        and the references' headings (C, K) or None (lane centres).
+                   predictions: list[UncertainBoxes] | None = None) -> References:
+        """The candidates' :class:`References`.
 
         Every lane (current, left, right) at every target speed (``speed_deltas`` from
         the current one), or with ``lattice`` the candidates of
@@ -286,17 +308,21 @@ class Planner:
             t = np.r_[0.0, lat.times]
             lead = self.dt * np.arange(self.K) + ControllerGains().tau_heading
             yaw = np.stack([np.interp(lead, t, np.r_[ego[2], r]) for r in lat.poses[:, :, 2]])
-            lane_idx = np.r_[lat.target_lane, cur, cur]
-            y_ref = np.vstack([lat.poses[:, 0::2, 1], np.full((2, self.K), lanes_y[cur])])
-            yaw_ref = np.vstack([yaw, np.zeros((2, self.K))])
-            return lane_idx, y_ref, np.vstack([lat.speed[:, 1::2], stop, hard[None]]), yaw_ref
+            pace = np.where(lat.kind == "change",
+                            lat.duration - min(self.cfg.lane_change_durations), 0.0)
+            return References(
+                lane=np.r_[lat.target_lane, cur, cur],
+                y=np.vstack([lat.poses[:, 0::2, 1], np.full((2, self.K), lanes_y[cur])]),
+                v=np.vstack([lat.speed[:, 1::2], stop, hard[None]]),
+                yaw=np.vstack([yaw, np.zeros((2, self.K))]), pace=np.r_[pace, 0.0, 0.0])
         lanes = [ln for ln in (cur, cur - 1, cur + 1) if 0 <= ln < lanes_y.size]
         speeds = np.clip(ego[3] + np.asarray(self.cfg.speed_deltas), 0.0, self.cfg.max_speed)
         speeds = np.unique(np.round(speeds, 6))
         lane_idx = np.r_[np.repeat(lanes, speeds.size), cur, cur]
         v_ref = speed_profile(ego[3], np.tile(speeds, len(lanes)), self.K, self.dt,
                               self.cfg.accel_max, self.cfg.brake_comfort)
-        return lane_idx, lanes_y[lane_idx], np.vstack([v_ref, stop, hard[None]]), None
+        return References(lane_idx, lanes_y[lane_idx], np.vstack([v_ref, stop, hard[None]]),
+                          None, np.zeros(lane_idx.size))
 
     @property
     def lattice_config(self) -> LatticeConfig:
@@ -395,7 +421,7 @@ class Planner:
             the blocked-share metric only; they never steer the plan).
         """
         self._ego_size = (ego_length, ego_width)
-        lane_idx, y_ref, v_ref, yaw_ref = self.candidates(ego, lanes_y, predictions)
+        lane_idx, y_ref, v_ref, yaw_ref, pace = self.candidates(ego, lanes_y, predictions)
         ro = rollout(ego, y_ref, self.checked_profiles(v_ref), self.dt, self.env.substeps,
                      length=ego_length, yaw_ref=yaw_ref)
         ego_polys = self.ego_swept(ro, ego_length, ego_width)
@@ -457,6 +483,7 @@ class Planner:
         held = cur if self.target_lane is None or abs(self.target_lane - cur) > 1 \
             else self.target_lane
         score = progress - LANE_CHANGE_COST * (lane_idx[safe] != held) \
+            - LANE_PACE_COST * pace[safe] \
             - self.cfg.far_conflict_cost * conflicts[safe, self.n_hard:].sum(axis=1)
         if self.cfg.lane_value_s > 0:
             score = score + self.lane_values(ego[0] + progress, lane_idx[safe], lanes_y,

@@ -128,8 +128,16 @@ def test_lateral_profile_boundary_conditions(vy0):
 
 
 def test_a_plan_during_a_lane_change_continues_it():
-    """An ego moving left at 1.5 m/s: every candidate starts at that lateral speed."""
-    ego = np.array([0.0, -2.0, np.arcsin(1.5 / 20.0), 20.0])
-    c = generate(ego, LANES)
+    """An ego moving left at 1.5 m/s: every candidate starts at that lateral speed (first
+    poses 0.01 s ahead), and a change takes its duration per lane width of offset left:
+    2.2 m left to go at a 4 s pace (4 m lanes) are covered, at rest, in 2.2 s."""
+    ego = np.array([0.0, -2.2, np.arcsin(1.5 / 20.0), 20.0])  # nearest lane: y = -4
+    cfg = LatticeConfig(dt=0.01)
+    c = generate(ego, LANES, cfg)
     first = (c.poses[:, 0, 1] - ego[1]) / c.times[0]
-    np.testing.assert_allclose(first, 1.5, atol=0.25)
+    np.testing.assert_allclose(first, 1.5, atol=0.05)
+    half = np.flatnonzero((c.kind == "change") & (c.duration == 4.0) & (c.target_lane == 1))
+    assert half.size > 10
+    k = int(np.argmin(np.abs(c.times - 2.2)))
+    np.testing.assert_allclose(c.poses[half, k:, 1], 0.0, atol=1e-9)  # there by 2.2 s
+    assert np.all(np.abs(c.poses[half, k - 20, 1]) > 1e-3)  # not 0.2 s before

@@ -39,7 +39,7 @@ def test_candidate_set_by_hand(lattice):
     30 m/s limit above) x (keep + 2 lanes x 3 durations), the IDM follower, the
     comfortable and the hard stop."""
     ego = np.array([0.0, -4.0, 0.0, 25.0])
-    lane_idx, y_ref, v_ref, yaw_ref = lattice.candidates(ego, LANES, None)
+    lane_idx, y_ref, v_ref, yaw_ref, _ = lattice.candidates(ego, LANES, None)
     assert len(lane_idx) == 15 * 7 + 3 and y_ref.shape == v_ref.shape == yaw_ref.shape
     assert sorted(set(np.round(v_ref[:-3, -1], 6))) == list(np.arange(16.0, 31.0))
     assert np.bincount(lane_idx).tolist() == [45, 15 + 3, 45]  # keep, IDM, 2 stops
@@ -55,7 +55,7 @@ def test_lane_changes_are_driven_along_their_paths(lattice):
     fed forward; the same controller without it lags by more than 0.25 m) and ends
     further across the shorter the change."""
     ego = np.array([0.0, -4.0, 0.0, 25.0])
-    lane_idx, y_ref, v_ref, yaw_ref = lattice.candidates(ego, LANES, None)
+    lane_idx, y_ref, v_ref, yaw_ref, _ = lattice.candidates(ego, LANES, None)
     times = lattice.dt * np.arange(1, lattice.K + 1)
     ends = []
     for d in (3.0, 4.0, 5.0):
@@ -76,12 +76,12 @@ def test_lane_changes_are_driven_along_their_paths(lattice):
 def test_idm_follower_brakes_behind_a_slow_lead_and_not_on_an_empty_road(lattice):
     ego = np.array([0.0, -4.0, 0.0, 25.0])
     slow = _predictions(lattice, np.array([[30.0, -4.0]]), np.array([[15.0, 0.0]]))
-    lane_idx, y_ref, v_ref, _ = lattice.candidates(ego, LANES, slow)
+    lane_idx, y_ref, v_ref, _, _ = lattice.candidates(ego, LANES, slow)
     idm = v_ref[-3]  # the follower comes before the two stops
     assert idm[-1] < 25.0 - 3.0 and np.all(np.diff(idm) <= 1e-9)
     # a car in the next lane is no lead
     beside = _predictions(lattice, np.array([[30.0, 0.0]]), np.array([[15.0, 0.0]]))
-    _, _, v_ref, _ = lattice.candidates(ego, LANES, beside)
+    _, _, v_ref, _, _ = lattice.candidates(ego, LANES, beside)
     assert v_ref[-3, -1] > 25.0
 
 
@@ -92,6 +92,9 @@ def test_lattice_plan_passes_a_slow_car_and_never_meets_it(lattice):
     plan = lattice.plan(ego, 5.0, 2.0, LANES, preds)
     assert plan.kind in ("smoothed", "candidate") and plan.lane != 1
     assert plan.blocked.any() and not plan.blocked.all()
+    # the fastest lane change that is free, not a slower one for its smaller heading
+    refs = lattice.candidates(ego, LANES, preds)
+    assert refs.pace[plan.chosen] == 0.0 and refs.lane[plan.chosen] == plan.lane
     times = np.arange(plan.states.shape[0]) * lattice.dt
     for k, c in enumerate(box_corners(plan.states[:, 0], plan.states[:, 1],
                                       plan.states[:, 2], 5.0, 2.0)):
@@ -105,3 +108,16 @@ def test_lattice_plan_passes_a_slow_car_and_never_meets_it(lattice):
 def test_lattice_config_errors(kw):
     with pytest.raises(ValueError, match=next(iter(kw))):
         PlannerConfig(lattice=True, **kw)
+
+
+def test_the_fastest_free_lane_change_is_taken(lattice):
+    """A stopped car 80 m ahead in the ego's lane, every pace of the change left free:
+    the 3 s change, not a slower one for the centimetres its smaller heading gains
+    (without the pace cost the 4 s one wins here)."""
+    ego = np.array([0.0, -4.0, 0.0, 25.0])
+    preds = _predictions(lattice, np.array([[80.0, -4.0]]), np.zeros((1, 2)), std=0.3)
+    plan = lattice.plan(ego, 5.0, 2.0, LANES, preds)
+    refs = lattice.candidates(ego, LANES, preds)
+    free = np.flatnonzero(~plan.blocked)
+    assert set(refs.pace[free].tolist()) == {0.0, 1.0, 2.0}
+    assert plan.lane != 1 and refs.pace[plan.chosen] == 0.0

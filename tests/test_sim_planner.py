@@ -246,7 +246,7 @@ def test_contingency_qp_gaps_come_from_the_committed_steps_only():
     cont = Planner(PlannerConfig(hull="joint", p=0.95, speed_deltas=(0.0,),
                                  contingency_s=0.8), env)
     preds = _predictions(plain, np.array([[95.0, -4.0]]), np.zeros((1, 2)), std=0.2)
-    lane_idx, y_ref, v_ref, _ = plain.candidates(ego, LANES)
+    lane_idx, y_ref, v_ref, _, _ = plain.candidates(ego, LANES)
     from sim_harness.controller import rollout
     ro = rollout(ego, y_ref[:1], v_ref[:1], plain.dt, env.substeps, length=5.0)
     hulls = [plain.hulls(b) for b in preds]
