@@ -1,12 +1,14 @@
 """Closed-loop speed: simulated time over wall time per setting, and where the time goes.
 
 Runs a few full-length episodes (highway-fast-v0, 30 s, 15 vehicles) per setting in one
-process on one core and prints a table. The issue's goal: noise mode >= 10x faster than
-simulated time. Detector mode (KITTI-sized traffic, the bundled default detector, T=15,
-calibrated joint hulls) reports its real-time factor and a second table splitting its
-perception into the lidar scan, the grid map and the detector. Then noise mode with
-joint hulls on every scenario (``--scenarios``), and highway-env stepping alone with and
-without its own observation (which the harness no longer computes).
+process on one core and prints a table. The goal: noise mode >= 10x faster than
+simulated time over the planner's lattice (``--lattice``). Detector mode (KITTI-sized
+traffic, the bundled default detector, T=15, calibrated joint hulls) reports its
+real-time factor and a second table splitting its perception into the lidar scan, the
+grid map and the detector. Then noise mode with joint hulls on every scenario
+(``--scenarios``), over the default candidates and over the lattice, and highway-env
+stepping alone with and without its own observation (which the harness no longer
+computes).
 
     python benchmarks/bench_sim.py [--episodes N] [--duration S] [--detector-episodes N]
         [--scenarios cruise,dense,...]
@@ -45,6 +47,7 @@ def main() -> None:
         ("oracle/median", oracle_peer(base)),
         ("noise/median", replace(base, planner=replace(base.planner, hull="median"))),
         ("noise/joint p=0.95", base),
+        ("  over the lattice", replace(base, planner=replace(base.planner, lattice=True))),
         ("  risk_bound top 1", replace(base, planner=replace(base.planner, risk_top_k=1))),
         ("  no risk_bound", replace(base, planner=replace(base.planner, risk_top_k=0))),
         ("noise/paper p=0.95", replace(base, planner=replace(base.planner, hull="paper"))),
@@ -88,9 +91,11 @@ def main() -> None:
               f"{args.duration:g} s):\n")
         print(head)
         print("-" * len(head))
-        for name in names:
+        rows = [(name, lattice) for name in names for lattice in (False, True)]
+        for name, lattice in rows:
             env = replace(get_scenario(name).env, duration=args.duration)
-            cfg = replace(base, scenario=name, env=env)
+            cfg = replace(base, scenario=name, env=env,
+                          planner=replace(base.planner, lattice=lattice))
             sim = wall = 0.0
             stages = dict.fromkeys(STAGES, 0.0)
             for seed in range(args.episodes):
@@ -101,7 +106,8 @@ def main() -> None:
                 for k in STAGES:
                     stages[k] += res.timings[k]
             share = " ".join(f"{100 * stages[k] / wall:>9.0f}%" for k in STAGES)
-            print(f"{name:<20} {sim:>7.1f} {wall:>7.2f} {sim / wall:>11.1f}  {share}")
+            label = f"{name} lattice" if lattice else name
+            print(f"{label:<20} {sim:>7.1f} {wall:>7.2f} {sim / wall:>11.1f}  {share}")
     print("\nhighway-env stepping alone (IDM ego), its observation computed or not:")
     walls = {}
     for observe in (True, False):
