@@ -19,8 +19,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from uncertain_objects.polygons import FLAT_REL_TOL
+
 # Relative tolerance for collinearity and convexity tests, scaled by the polygon size.
-_REL_TOL = 1e-9
+_REL_TOL = FLAT_REL_TOL
 
 
 def _is_hull(obj: object) -> bool:

@@ -12,6 +12,9 @@ import numpy as np
 
 #: Half side [m] of the square a degenerate convex hull (a point or a segment) becomes.
 DEGENERATE_HALF_SIDE = 1e-3
+#: Relative tolerance under which a vertex's turn counts as straight (that of
+#: :func:`uncertain_objects.geometry.as_polygon`).
+FLAT_REL_TOL = 1e-9
 
 
 def pad_rings(rings: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -82,4 +85,38 @@ def convex_hulls(point_sets: np.ndarray | Sequence[np.ndarray]) -> tuple[np.ndar
             out.append(v[::-1].copy() if next(flips) else v)
         else:
             out.append(coords[owner == k].mean(axis=0) + square)
-    return pad_rings(out)
+    return drop_flat_vertices(*pad_rings(out))
+
+
+def drop_flat_vertices(vertices: np.ndarray, counts: np.ndarray,
+                       rel_tol: float = FLAT_REL_TOL) -> tuple[np.ndarray, np.ndarray]:
+    """Padded CCW rings (N, K, 2) with their counts (N,), less the vertices whose turn is
+    within ``rel_tol`` of straight (cross product of the edges in and out at most
+    ``rel_tol`` times their lengths' product), in one pass over all rows, as
+    :func:`~uncertain_objects.geometry.as_polygon` drops them; a row keeps at least
+    three vertices. Shapely's hull keeps such vertices (points along a slight arc, as
+    a swept footprint's), and every polygon check would otherwise drop them one
+    polygon at a time.
+    """
+    n, k = vertices.shape[:2]
+    if n == 0:
+        return vertices, counts
+    j = np.arange(k)[None, :]
+    c = counts[:, None]
+    nxt = np.where(j + 1 < c, j + 1, 0)
+    prv = np.where(j >= 1, j - 1, c - 1)
+    v = vertices
+    e = np.take_along_axis(v, nxt[..., None], axis=1) - v
+    e_in = v - np.take_along_axis(v, prv[..., None], axis=1)
+    cross = e_in[..., 0] * e[..., 1] - e_in[..., 1] * e[..., 0]
+    tol = rel_tol * np.sqrt((e_in * e_in).sum(axis=2) * (e * e).sum(axis=2))
+    flat = (j < c) & ~(cross > tol)
+    flat &= (counts - flat.sum(axis=1) >= 3)[:, None]
+    if not flat.any():
+        return vertices, counts
+    keep = (j < c) & ~flat
+    order = np.argsort(~keep, axis=1, kind="stable")
+    v = np.take_along_axis(v, order[..., None], axis=1)
+    new = keep.sum(axis=1)
+    last = np.take_along_axis(v, (new - 1)[:, None, None], axis=1)
+    return np.where((j < new[:, None])[..., None], v, last), new
