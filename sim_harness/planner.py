@@ -285,7 +285,7 @@ class Planner:
         Every lane (current, left, right) at every target speed (``speed_deltas`` from
         the current one), or with ``lattice`` the candidates of
         :func:`sim_harness.lattice.generate` (target speeds every ``speed_step`` m/s,
-        lane keeping and lane changes over each of ``lane_change_durations``, an IDM
+        lane keeping and lane changes at each pace of ``lane_change_durations``, an IDM
         follower of the lead in the current lane, judged on ``predictions[0]``); then a
         comfortable stop in the current lane and, last, a stop at full braking
         (``brake_max``): the choice when a lead brakes harder than the comfortable stop
