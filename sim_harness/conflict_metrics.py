@@ -180,12 +180,24 @@ def true_conflicts(poses: np.ndarray, ego_length: float, ego_width: float,
     if mask.shape != (n_t, n):
         raise ValueError(f"present must be ({n_t}, {n}), got {mask.shape}")
     mask = mask & np.all(np.isfinite(xy), axis=-1)  # unrecorded states are absent
-    ego = box_corners(poses[..., 0], poses[..., 1], poses[..., 2], ego_length, ego_width)
-    oth = box_corners(xy[..., 0], xy[..., 1], np.asarray(others_yaw, dtype=np.float64),
-                      np.broadcast_to(others_length, (n_t, n)),
-                      np.broadcast_to(others_width, (n_t, n)))
-    hit = boxes_overlap(ego[:, :, None], oth[None]) & mask[None]
-    return hit.any(axis=(1, 2))
+    length = np.broadcast_to(np.asarray(others_length, dtype=np.float64), (n_t, n))
+    width = np.broadcast_to(np.asarray(others_width, dtype=np.float64), (n_t, n))
+    # Only pairs whose circumscribed circles meet can overlap: the separating-axis test
+    # runs on those alone (with room for its own tolerance), the rest are apart.
+    reach = 0.5 * (np.hypot(ego_length, ego_width) + np.hypot(length, width))  # (T, N)
+    safe_xy = np.where(mask[..., None], xy, 0.0)
+    dist = np.hypot(poses[:, :, None, 0] - safe_xy[None, ..., 0],
+                    poses[:, :, None, 1] - safe_xy[None, ..., 1])  # (C, T, N)
+    near = mask[None] & (dist <= reach[None] * (1.0 + 1e-6) + 1e-6)
+    c, t, k = np.nonzero(near)
+    if c.size == 0:
+        return np.zeros(poses.shape[0], dtype=bool)
+    ego = box_corners(poses[c, t, 0], poses[c, t, 1], poses[c, t, 2], ego_length, ego_width)
+    oth = box_corners(xy[t, k, 0], xy[t, k, 1], np.asarray(others_yaw, dtype=np.float64)[t, k],
+                      length[t, k], width[t, k])
+    out = np.zeros(poses.shape[0], dtype=bool)
+    out[c[boxes_overlap(ego, oth)]] = True
+    return out
 
 
 def recorded_future(others_xy, others_yaw, present, step: int, horizon_steps: int

@@ -208,3 +208,42 @@ def test_unrecorded_states_never_conflict():
     poses = straight([0.0], [0.5])
     xy = np.full((1, 1, 2), np.nan)  # a vehicle not recorded at that time
     assert not cm.true_conflicts(poses, 4.0, 2.0, xy, np.zeros((1, 1)), 4.0, 2.0)[0]
+
+
+def test_true_conflicts_equal_every_pair_tested():
+    """Random scenes with pairs apart, overlapping and touching (edge to edge, corner to
+    corner), absent vehicles and NaN states: the same verdicts as the separating-axis
+    test on every (candidate, time, vehicle) pair."""
+    rng = np.random.default_rng(23)
+    for _ in range(30):
+        c, t, n = rng.integers(1, 9), rng.integers(1, 6), rng.integers(2, 12)
+        poses = np.stack([rng.uniform(0, 40, (c, t)), rng.uniform(-6, 6, (c, t)),
+                          rng.uniform(-0.3, 0.3, (c, t))], axis=-1)
+        xy = np.stack([rng.uniform(0, 40, (t, n)), rng.uniform(-6, 6, (t, n))], axis=-1)
+        yaw = rng.uniform(-0.3, 0.3, (t, n))
+        length, width = rng.uniform(3, 6, n), rng.uniform(1.5, 2.2, n)
+        # vehicle 0 touches candidate 0 edge to edge at time 0: same heading, just ahead
+        e = poses[0, 0]
+        gap = 0.5 * (4.5 + length[0])
+        xy[0, 0] = e[:2] + gap * np.array([np.cos(e[2]), np.sin(e[2])])
+        yaw[0, 0] = e[2]
+        # vehicle 1 touches candidate 0 corner to corner at time 0 (the diagonal)
+        ce, se = np.cos(e[2]), np.sin(e[2])
+        dx, dy = 0.5 * (4.5 + length[1]), 0.5 * (1.9 + width[1])
+        xy[0, 1] = e[:2] + [dx * ce - dy * se, dx * se + dy * ce]
+        yaw[0, 1] = e[2]
+        present = rng.random((t, n)) > 0.2
+        present[0, :2] = True
+        xy[rng.random((t, n)) > 0.95] = np.nan
+        got = cm.true_conflicts(poses, 4.5, 1.9, xy, yaw, length, width, present)
+        ego = box_corners(poses[..., 0], poses[..., 1], poses[..., 2], 4.5, 1.9)
+        oth = box_corners(np.nan_to_num(xy[..., 0]), np.nan_to_num(xy[..., 1]), yaw,
+                          np.broadcast_to(length, (t, n)), np.broadcast_to(width, (t, n)))
+        ok = present & np.all(np.isfinite(xy), axis=-1)
+        want = (cm.boxes_overlap(ego[:, :, None], oth[None]) & ok[None]).any(axis=(1, 2))
+        np.testing.assert_array_equal(got, want)
+        if np.isfinite(xy[0, :2]).all():
+            assert got[0]  # touching counts
+            alone = cm.true_conflicts(poses[:1, :1], 4.5, 1.9, xy[:1, 1:2], yaw[:1, 1:2],
+                                      length[1:2], width[1:2])
+            assert alone[0]  # the corner touch alone
