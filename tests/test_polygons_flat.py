@@ -61,3 +61,25 @@ def test_drop_flat_vertices_by_hand():
     # a true corner of 1e-6 turn stays
     bent = np.array([[0, 0], [1, -1e-6], [2, 0], [2, 2], [0, 2]], float)
     assert drop_flat_vertices(bent[None], np.array([5]))[1].tolist() == [5]
+
+
+def test_convex_hulls_equal_shapely_point_hulls():
+    """Sets of 1-20 points, with duplicates, collinear sets and lone points: each ring
+    is shapely's hull of the points as a MultiPoint (the degenerate ones the small
+    square around their mean); an empty set is refused."""
+    rng = np.random.default_rng(8)
+    sets = [rng.normal(size=(int(k), 2)) * 10 for k in rng.integers(1, 21, 60)]
+    sets += [np.array([[0.0, 0.0], [1.0, 1.0], [3.0, 3.0]]),  # collinear
+             np.array([[2.0, 1.0]] * 4),  # one point, repeated
+             np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])]
+    verts, counts = convex_hulls(sets)
+    for i, s in enumerate(sets):
+        ref = shapely.convex_hull(shapely.multipoints(s))
+        got = shapely.Polygon(verts[i, :counts[i]])
+        if ref.geom_type == "Polygon":
+            assert got.equals(ref)
+        else:
+            assert got.area == pytest.approx(4e-6) and np.allclose(
+                np.asarray(got.centroid.coords)[0], s.mean(axis=0))
+    with pytest.raises(ValueError, match="empty"):
+        convex_hulls([np.zeros((3, 2)), np.zeros((0, 2))])

@@ -68,8 +68,19 @@ def convex_hulls(point_sets: np.ndarray | Sequence[np.ndarray]) -> tuple[np.ndar
                   if n else np.zeros((0, 2)))
     if n == 0:
         return np.zeros((0, 3, 2)), np.zeros(0, dtype=np.int64)
+    if sizes.min() < 1:
+        raise ValueError(f"point set {int(np.argmin(sizes))} is empty")
     owner = np.repeat(np.arange(n), sizes)
-    hulls = shapely.convex_hull(shapely.multipoints(coords, indices=owner))
+    # The hull of a path through the points is theirs: building linestrings makes no
+    # point geometries (several times faster than multipoints); a lone point is
+    # doubled to make a path of zero length.
+    lone = np.flatnonzero(sizes == 1)
+    if lone.size:
+        line_owner = np.concatenate([owner, lone])
+        order = np.argsort(line_owner, kind="stable")
+        coords = np.concatenate([coords, coords[np.cumsum(sizes)[lone] - 1]])[order]
+        owner = line_owner[order]
+    hulls = shapely.convex_hull(shapely.linestrings(coords, indices=owner))
     is_poly = shapely.get_type_id(hulls) == 3
     rings = shapely.get_exterior_ring(hulls[is_poly])
     ccw = shapely.is_ccw(rings)
