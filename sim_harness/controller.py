@@ -118,8 +118,9 @@ def rollout(state0: np.ndarray, y_ref: np.ndarray, v_ref: np.ndarray, dt: float,
     c, k = v_ref.shape
     state = np.broadcast_to(np.asarray(state0, dtype=np.float64), (c, 4)).copy()
     y_ref = np.asarray(y_ref, dtype=np.float64)
-    y_ref = np.broadcast_to(np.broadcast_to(y_ref, (c,))[:, None] if y_ref.ndim <= 1
-                            else y_ref, (c, k))
+    if y_ref.ndim <= 1:  # a lane centre per trajectory, held over the steps
+        y_ref = np.broadcast_to(y_ref, (c,))[:, None]
+    y_ref = np.broadcast_to(y_ref, (c, k))
     yaw_ref = np.zeros((c, k)) if yaw_ref is None else np.broadcast_to(
         np.asarray(yaw_ref, dtype=np.float64), (c, k))
     states = np.empty((c, k + 1, 4))

@@ -267,15 +267,14 @@ def generate(ego: np.ndarray, lanes_y: np.ndarray, cfg: LatticeConfig | None = N
         # A duration is a pace, per lane width: a change re-planned halfway keeps its
         # pace over the half left (a fixed duration from every replan would never end).
         frac = max(abs(dy) / width, MIN_PACE_FRACTION) if width > 0 else 1.0
-        y, vy, ay = lateral_profile(dy, duration * frac, times, vy0)
+        lateral = lateral_profile(dy, duration * frac, times, vy0)
+        if kind == "keep":
+            keep = lateral
         for k, vt in enumerate(speeds):
-            rows.append((dist[k], spd[k], acc[k], y, vy, ay, vt, target,
+            rows.append((dist[k], spd[k], acc[k], *lateral, vt, target,
                          0.0 if kind == "keep" else duration, kind))
     d_idm, v_idm, a_idm = idm_profile(float(ego[3]), lead_gap, lead_speed, times, cfg)
-    dy = lanes_y[lane] - ego[1]
-    frac = max(abs(dy) / width, MIN_PACE_FRACTION) if width > 0 else 1.0
-    y, vy, ay = lateral_profile(dy, min(cfg.lane_change_durations) * frac, times, vy0)
-    rows.append((d_idm, v_idm, a_idm, y, vy, ay, np.nan, lane, 0.0, "idm"))
+    rows.append((d_idm, v_idm, a_idm, *keep, np.nan, lane, 0.0, "idm"))  # keeps its lane
     d, v, a, y, vy, ay = (np.stack([r[i] for r in rows]) for i in range(6))
     yaw = np.arctan2(vy, np.maximum(v, 1e-6))
     poses = np.stack([ego[0] + d, ego[1] + y, yaw], axis=-1)

@@ -358,11 +358,22 @@ def _risk_terms(ego_trajectory, predictions, swept: bool, rtol: float,
     counts = [len(b) for b in batches]
     if sum(counts) == 0:
         return [np.zeros(0) for _ in counts]
-    egos = _pad([sets[t] for t, c in enumerate(counts) for _ in range(c)])
+    flat = _plan_bounds([sets], batches, rtol, split, cap)
+    return np.split(flat, np.cumsum(counts)[:-1])
+
+
+def _plan_bounds(plans: list[list[np.ndarray]], batches: list[UncertainBoxes], rtol: float,
+                 split: str, cap: float | None) -> np.ndarray:
+    """Bounds of every plan's step sets against that step's objects, in one search:
+    (C * P,), plan-major, P the pairs of one plan (objects in step order)."""
+    counts = [len(b) for b in batches]
+    egos = _pad([sets[t] for sets in plans for t, n in enumerate(counts) for _ in range(n)])
     mean = np.concatenate([b.mean for b in batches if len(b)])
     cov = np.concatenate([b.cov for b in batches if len(b)])
-    flat = _split_bounds(egos, mean, cov, rtol, split, cap=cap)
-    return np.split(flat, np.cumsum(counts)[:-1])
+    c = len(plans)
+    if c > 1:
+        mean, cov = np.tile(mean, (c, 1)), np.tile(cov, (c, 1, 1))
+    return _split_bounds(egos, mean, cov, rtol, split, cap=cap)
 
 
 def risk_terms(ego_trajectory: Sequence | np.ndarray, predictions: Sequence,
@@ -426,12 +437,8 @@ def risk_bounds(ego_trajectories: Sequence, predictions: Sequence, swept: bool =
     n_pairs = sum(counts)
     if n_pairs == 0:
         return np.zeros(len(plans))
-    egos = _pad([s[t] for s in sets for t, n in enumerate(counts) for _ in range(n)])
-    mean = np.concatenate([b.mean for b in batches if len(b)])
-    cov = np.concatenate([b.cov for b in batches if len(b)])
-    c = len(plans)
-    flat = _split_bounds(egos, np.tile(mean, (c, 1)), np.tile(cov, (c, 1, 1)), rtol, split)
-    return np.minimum(1.0, flat.reshape(c, n_pairs).sum(axis=1))
+    flat = _plan_bounds(sets, batches, rtol, split, cap=None)
+    return np.minimum(1.0, flat.reshape(len(plans), n_pairs).sum(axis=1))
 
 
 def risk_bound(ego_trajectory: Sequence | np.ndarray, predictions: Sequence,
