@@ -82,21 +82,34 @@ def convex_hulls(point_sets: np.ndarray | Sequence[np.ndarray]) -> tuple[np.ndar
         owner = line_owner[order]
     hulls = shapely.convex_hull(shapely.linestrings(coords, indices=owner))
     is_poly = shapely.get_type_id(hulls) == 3
-    rings = shapely.get_exterior_ring(hulls[is_poly])
+    poly = np.flatnonzero(is_poly)
+    rings = shapely.get_exterior_ring(hulls[poly])
     ccw = shapely.is_ccw(rings)
     pts, index = shapely.get_coordinates(rings, return_index=True)
-    polys = iter(np.split(pts, np.searchsorted(index, np.arange(1, rings.size))))
-    flips = iter(~ccw)
-    square = DEGENERATE_HALF_SIDE * np.array([[1.0, -1.0], [1.0, 1.0], [-1.0, 1.0],
-                                              [-1.0, -1.0]])
-    out = []
-    for k in range(n):
-        if is_poly[k]:
-            v = next(polys)[:-1]
-            out.append(v[::-1].copy() if next(flips) else v)
-        else:
-            out.append(coords[owner == k].mean(axis=0) + square)
-    return drop_flat_vertices(*pad_rings(out))
+    # every ring is closed (its last point repeats its first): drop that point, reverse
+    # the clockwise ones, and scatter all of them into one padded array at once
+    size = np.bincount(index, minlength=poly.size) - 1
+    start = np.r_[0, np.cumsum(size + 1)[:-1]]
+    counts = np.full(n, 4, dtype=np.int64)
+    counts[poly] = size
+    k = int(counts.max())
+    pos = np.arange(pts.shape[0]) - start[index]
+    own = pos < size[index]
+    pos = np.where(ccw[index], pos, size[index] - 1 - pos)
+    out = np.empty((n, k, 2))
+    out[poly[index[own]], pos[own]] = pts[own]
+    if poly.size < n:
+        # a point or a segment: the square of DEGENERATE_HALF_SIDE around its mean
+        bad = np.flatnonzero(~is_poly)
+        mean = (np.stack([np.bincount(owner, coords[:, d], minlength=n) for d in (0, 1)], 1)
+                / np.bincount(owner, minlength=n)[:, None])
+        square = DEGENERATE_HALF_SIDE * np.array([[1.0, -1.0], [1.0, 1.0], [-1.0, 1.0],
+                                                  [-1.0, -1.0]])
+        out[bad, :4] = mean[bad, None, :] + square
+    j = np.arange(k)[None, :]
+    last = np.take_along_axis(out, (counts - 1)[:, None, None], axis=1)
+    out = np.where((j < counts[:, None])[..., None], out, last)
+    return drop_flat_vertices(out, counts)
 
 
 def drop_flat_vertices(vertices: np.ndarray, counts: np.ndarray,
