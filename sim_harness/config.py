@@ -334,9 +334,7 @@ class PlannerConfig:
         vehicle braking that hard stops (:func:`sim_harness.planner.braking_envelope`):
         a fallback clear of it brakes clear of a lead that brakes at up to that rate at
         any moment, the responsibility-sensitive-safety assumption on the vehicle
-        ahead, which a constant-velocity forecast does not make. A candidate is checked
-        against the envelope of an object whose mean box enters its lane band, against
-        the forecast hull of the others (:meth:`sim_harness.planner.Planner.path_hits`).
+        ahead, which a constant-velocity forecast does not make.
     lattice : the candidates of :func:`sim_harness.lattice.generate` instead of
         ``speed_deltas`` x lanes (False, default): target speeds every ``speed_step``
         m/s within what ``accel_max`` and ``brake_comfort`` reach over the horizon, lane

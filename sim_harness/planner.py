@@ -251,42 +251,6 @@ class Planner:
                 per[c, int(j), int(m)] = True
         return np.asarray(res.by_step, dtype=bool), per
 
-    def path_hits(self, ego: list[list[np.ndarray]], states: np.ndarray,
-                  obstacles: list[Hulls], envelope=None) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`conflict_hits` against ``obstacles``, where with braking envelopes
-        (``envelope``: the objects' swept hulls as forecast, their mean boxes' lateral
-        positions (J + 1, M) and widths (M,)) an object's envelope counts for a
-        candidate only if its mean box enters the candidate's lane band at some check
-        time (:meth:`path_leads`); for the others its forecast hull does.
-
-        A vehicle beside the ego's path that brakes falls back along its own lane, not
-        into the path, so its braking envelope is no conflict; the responsibility-
-        sensitive-safety assumption on braking is about the vehicle ahead in one's lane
-        (docs/design.md, "Leads that brake"). ``states``: the candidates' rollouts
-        (C, K + 1, 4). The envelope contains the hull, so only candidates that meet an
-        envelope of a non-lead are checked again.
-        """
-        raw, per = self.conflict_hits(ego, obstacles)
-        if envelope is None or not per.size:
-            return raw, per
-        plain, y, w = envelope
-        leads = self.path_leads(states, y, w)  # (C, M)
-        redo = np.flatnonzero((per & ~leads[:, None, :]).any(axis=(1, 2)))
-        if redo.size:
-            _, per_plain = self.conflict_hits([ego[i] for i in redo], plain)
-            per = per.copy()
-            per[redo] &= leads[redo, None, :] | per_plain
-            raw = per.any(axis=2)
-        return raw, per
-
-    def path_leads(self, states: np.ndarray, y: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """(C, M) whether object m's mean box (lateral positions y (J + 1, M), widths w
-        (M,)) overlaps candidate c's lane band (its rollout ``states`` (C, K + 1, 4) at
-        the check times) at any check time."""
-        ey = states[:, :: self.check_every, 1]  # (C, J + 1)
-        half = 0.5 * (self._ego_size[1] + w)
-        return (np.abs(y[None] - ey[:, :, None]) < half).any(axis=1)
-
     def unavoidable_beside(self, per: np.ndarray, predictions: list[UncertainBoxes],
                            near: list[int], ego: np.ndarray, width: float) -> np.ndarray:
         """(J, M) conflicts with a vehicle beside the ego that every candidate has, the
@@ -466,32 +430,19 @@ class Planner:
         near = self._near(np.stack([b.corners() for b in predictions]), ro)
         ends, mid = self.step_hulls(predictions, near)
         steps = [ends[0][near]] + mid + [ends[1][near]]
-        plain = None
         if self.cfg.lead_brake is not None and near:
             x = np.stack([b.mean[near, 0] for b in predictions])
             vel = predictions[0].velocity
             v = vel[near, 0] if vel is not None else (x[1] - x[0]) / self.check_times[1]
-            plain = steps
             steps = braking_envelope(steps, x, v, self.check_times, self.cfg.lead_brake)
         if self.cfg.forward_only and near:
             steps = forward_only(steps)
-            plain = forward_only(plain) if plain is not None else None
         obstacles = self.object_swept(steps)
-        # with braking envelopes, the hulls as forecast for objects outside a candidate's
-        # lane band (a vehicle beside that brakes does not enter the ego's path)
-        envelope = None
-        if plain is not None:
-            envelope = (self.object_swept(plain),
-                        np.stack([b.mean[near, 1] for b in predictions]),
-                        predictions[0].width[near])
         mask = None
-        if self.cfg.ignore_unavoidable_beside or envelope is not None:
-            raw, per = self.path_hits(ego_polys, ro.states, obstacles, envelope)
-            if self.cfg.ignore_unavoidable_beside:
-                mask = self.unavoidable_beside(per, predictions, near, ego, ego_width)
-                conflicts = _without(raw, per, mask)
-            else:
-                conflicts = raw
+        if self.cfg.ignore_unavoidable_beside:
+            raw, per = self.conflict_hits(ego_polys, obstacles)
+            mask = self.unavoidable_beside(per, predictions, near, ego, ego_width)
+            conflicts = _without(raw, per, mask)
         else:
             conflicts = self.conflicts(ego_polys, obstacles)
         blocked = conflicts[:, :self.n_hard].any(axis=1)
@@ -564,11 +515,8 @@ class Planner:
                            self.dt, self.env.substeps, length=ego_length,
                            yaw_ref=_rows(yaw_ref, slice(best, best + 1)))
             polys = self.ego_swept(ro_s, ego_length, ego_width)
-            if mask is None and envelope is None:
-                c_s = self.conflicts(polys, obstacles)
-            else:
-                c_s, per_s = self.path_hits(polys, ro_s.states, obstacles, envelope)
-                c_s = c_s if mask is None else _without(c_s, per_s, mask)
+            c_s = (self.conflicts(polys, obstacles) if mask is None
+                   else _without(*self.conflict_hits(polys, obstacles), mask))
             if not c_s[0, :self.n_hard].any() and not self.stalls(ro_s.states[0],
                                                                   ro.states[best]):
                 kind, chosen, pick = "smoothed", ro_s, 0

@@ -430,40 +430,6 @@ def test_lead_brake_keeps_the_responsibility_sensitive_gap():
         assert rss.plan(ego, 5.0, 2.0, LANES, lead).blocked[keep] == blocked, gap
 
 
-@pytest.mark.parametrize("beside_rule", [False, True])
-def test_lead_brake_stretches_only_the_objects_in_a_candidates_path(beside_rule):
-    """Hulls 2.5 m wider than the box on either side (lateral std 1 m), 15 m ahead at
-    the ego's 25 m/s, contingency after 0.8 s at 8 m/s^2 (a 20 m gap needed behind a lead
-    that may brake as hard). In the next lane (mean 4 m to the side) the hull reaches into
-    the ego's lane but the car is no lead: braking, it falls back along its own lane, so
-    keeping the lane stays clear. In the ego's lane, or forecast to cut into it by the
-    horizon's end, the same hull blocks keeping the lane; without ``lead_brake`` none
-    does."""
-    env = EnvConfig()
-    ego = np.array([0.0, -4.0, 0.0, 25.0])
-
-    def cfg(**kw):
-        return PlannerConfig(hull="joint", p=0.95, speed_deltas=(0.0,), brake_max=8.0,
-                             contingency_s=0.8, ignore_unavoidable_beside=beside_rule, **kw)
-
-    cv, rss = Planner(cfg(), env), Planner(cfg(lead_brake=8.0), env)
-    keep = 0
-
-    def car(y_of_t):
-        return [UncertainBoxes.from_poses([20.0 + 25.0 * t], [y_of_t(t)], [0.0], 5.0, 2.0,
-                                          std_x=0.05, std_y=1.0, std_yaw=0.01,
-                                          velocity=[[25.0, 0.0]], frame="road")
-                for t in cv.check_times]
-
-    beside, ahead = car(lambda t: 0.0), car(lambda t: -4.0)
-    cut_in = car(lambda t: -4.0 * t / cv.check_times[-1])
-    lateral = confidence_hulls(beside[0], 0.95, "joint").bounds[0][0, 1]
-    assert -4.0 < lateral < -3.0  # the beside car's hull reaches into the ego's lane
-    for preds, blocked in ((beside, False), (ahead, True), (cut_in, True)):
-        assert not cv.plan(ego, 5.0, 2.0, LANES, preds).blocked[keep]
-        assert rss.plan(ego, 5.0, 2.0, LANES, preds).blocked[keep] == blocked
-
-
 def test_braking_envelope_stretches_back_by_the_braking_shortfall():
     """Hulls of a lead at 20 m/s forecast at constant speed and of a stopped car: braking
     at 8 m/s^2 the lead falls 20 - 16 = 4 m short after 1 s and 60 - 25 = 35 m after 3 s
