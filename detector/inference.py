@@ -83,6 +83,13 @@ class InferenceSettings:
         them. On the shipped baseline's test frames 0.5 lifts pedestrian AP40 by about
         3 points and leaves the cyclists' unchanged (``docs/design.md``,
         post-processing).
+    flip_classes : class indices whose detections are also taken from the grid map
+        mirrored across the sensor's x axis, scores averaged over both looks
+        (:mod:`detector.flip_tta`; the grid's y range must be symmetric); () (the
+        default) runs one look. It doubles the network's work.
+    flip_iou : BEV IoU that matches a detection of one look with the other's.
+    flip_single_pass : the mirrored look as one pass without dropout (True) or with the
+        main look's MC scheme and T (False, default).
     """
 
     score_threshold: float = 0.05
@@ -98,6 +105,9 @@ class InferenceSettings:
     class_ratio: float = 0.0
     cross_class_iou: float = 1.0
     rider_ioa: float | None = None
+    flip_classes: tuple[int, ...] = ()
+    flip_iou: float = 0.3
+    flip_single_pass: bool = False
 
     def __post_init__(self):
         if len(self.class_nms_iou) != len(CLASSES):
@@ -105,6 +115,12 @@ class InferenceSettings:
                              f"{self.class_nms_iou!r}")
         if self.rider_ioa is not None and not 0 < self.rider_ioa <= 1:
             raise ValueError(f"rider_ioa must be None or in (0, 1], got {self.rider_ioa!r}")
+        bad = [c for c in self.flip_classes if not 0 <= int(c) < len(CLASSES)]
+        if bad:
+            raise ValueError(f"flip_classes must be class indices of {CLASSES}, got "
+                             f"{self.flip_classes!r}")
+        if not 0 < self.flip_iou <= 1:
+            raise ValueError(f"flip_iou must be in (0, 1], got {self.flip_iou!r}")
 
 
 @dataclass
@@ -526,6 +542,16 @@ def run_inference(model: TwoStageDetector, grid: torch.Tensor, geo: GridGeometry
     """
     st = settings or InferenceSettings()
     det = _run_inference(model, grid, geo, T, mode, st)
+    if st.flip_classes:
+        from detector.flip_tta import fuse_mirrored, mirror_detections
+
+        width = grid.shape[-1] * geo.cell
+        if abs(2.0 * geo.y0 + width) > 1e-6 * max(width, 1.0):
+            raise ValueError(f"flip_classes needs a grid symmetric about y = 0, got y from "
+                             f"{geo.y0:g} to {geo.y0 + width:g} m")
+        look = (1, MCMode.DETERMINISTIC) if st.flip_single_pass else (T, mode)
+        flipped = mirror_detections(_run_inference(model, grid.flip(-1), geo, *look, st))
+        det = fuse_mirrored(det, flipped, st.flip_classes, st.flip_iou, st.score_threshold)
     return drop_riders(det, st.rider_ioa) if st.per_class else det
 
 

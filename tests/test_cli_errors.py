@@ -201,6 +201,14 @@ def test_ray_address_without_port_is_named(address):
         cli_errors.check_tcp_reachable(address, "--ray-address")
 
 
+def test_detect_flip_tta_names_the_classes(tmp_path, kitti_root, capsys):
+    code = cli.main(["detect", "--data", str(kitti_root), "--out", str(tmp_path / "p"),
+                     "--device", "cpu", "--flip-tta", "Pedestrian,Tram"])
+    assert code == 2
+    _one_line_error(capsys, "--flip-tta", "Tram", "Pedestrian, Cyclist")
+    assert not (tmp_path / "p").exists()
+
+
 def test_detect_without_gpu_names_the_option(tmp_path, kitti_root, capsys):
     import torch
 
