@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from detector.inference import Detections
+from detector.detections import Detections
 
 __all__ = ["MIRROR", "mirror_detections", "fuse_mirrored"]
 
