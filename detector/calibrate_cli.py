@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from detector.flip_cli import add_flip_arguments, apply_flip_arguments, flip_record
 from uncertain_objects.cli import Command, CommandError
 from uncertain_objects.cli_errors import atomic_write_text, input_dir, int_at_least, output_file
 
@@ -48,6 +49,7 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
                         "level (default 20,40; 'none' for one level per class)")
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto",
                    help="torch device; auto takes cuda when torch sees one")
+    add_flip_arguments(p)
     p.add_argument("--threads", type=int_at_least(0), default=0,
                    help="torch CPU threads (0 = torch's default)")
     p.add_argument("--seed", type=int, default=0, help="seed of the MC dropout passes")
@@ -216,6 +218,7 @@ def _run(args: argparse.Namespace) -> int:
     bins = parse_bins(args.distance_bins)
     check_frames(KittiDataset(args.data, args.split), args.frames, labels=True)
     det = load_detector(model, device=args.device)
+    apply_flip_arguments(det, args)
     recorded = check_not_training_split(read_checkpoint(wpath), args.data, args.split)
     if not recorded and args.split == "train":
         logging.getLogger(__name__).warning(
@@ -228,7 +231,7 @@ def _run(args: argparse.Namespace) -> int:
     doc = json.loads(cal.to_json())
     doc["provenance"] = {"data": str(Path(args.data).resolve()), "split": args.split,
                          "model": str(model), "weights": str(wpath), "frames": data["frames"],
-                         "T": int(args.T), "counts": data["counts"]}
+                         "T": int(args.T), "counts": data["counts"], **flip_record(det)}
     out = Path(args.out)
     atomic_write_text(out, json.dumps(doc))
     _print_summary(summary, out)

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import argparse
 
+from detector.flip_cli import add_flip_arguments, apply_flip_arguments
 from uncertain_objects.cli import Command
 from uncertain_objects.cli_errors import (
-    CommandError,
     input_dir,
     int_at_least,
     output_dir,
@@ -38,12 +38,7 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
                    help="torch device; auto takes cuda when torch sees one")
     p.add_argument("--threads", type=int_at_least(0), default=0,
                    help="torch CPU threads (0 = torch's default)")
-    p.add_argument("--flip-tta", default="", metavar="CLASSES",
-                   help="comma-separated classes (e.g. Pedestrian) also detected in the "
-                        "mirrored grid map, scores averaged over both looks (doubles the "
-                        "network's work; default: none)")
-    p.add_argument("--flip-single-pass", action="store_true",
-                   help="with --flip-tta, the mirrored look as one pass without dropout")
+    add_flip_arguments(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -64,19 +59,7 @@ def _run(args: argparse.Namespace) -> int:
     ds = KittiDataset(args.data, args.split)
     check_frames(ds)  # every frame's files, before the detector runs on any
     det = load_detector(args.model, checkpoint=args.checkpoint, device=args.device)
-    if args.flip_tta:
-        from dataclasses import replace
-
-        from detector.model.anchors import CLASSES
-
-        names = [c.strip() for c in args.flip_tta.split(",") if c.strip()]
-        unknown = [c for c in names if c not in CLASSES]
-        if unknown:
-            raise CommandError(f"--flip-tta: unknown classes {unknown}; choose from "
-                             f"{', '.join(CLASSES)}")
-        det.settings = replace(det.settings,
-                               flip_classes=tuple(CLASSES.index(c) for c in names),
-                               flip_single_pass=bool(args.flip_single_pass))
+    apply_flip_arguments(det, args)
     mode = args.mode or det.config.default_mode.value
     out = Path(args.out)
     n_obj = 0

@@ -74,6 +74,9 @@ def test_evaluate_command_tiny_model_then_redraw(tiny_kitti, tiny_checkpoint, tm
     with pytest.raises(AssertionError, match="must not load"):
         main([a if a != "2" or i != args.index("--frames") + 1 else "1"
               for i, a in enumerate(args)] + ["--resume"])
+    # ... or in the mirror augmentation
+    with pytest.raises(AssertionError, match="must not load"):
+        main(args + ["--resume", "--flip-tta", "Pedestrian"])
 
 
 def test_redraw_without_cache_is_a_clear_error(tmp_path, capsys):

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from detector.flip_cli import flip_record
 from uncertain_objects import UncertainBoxes
 from uncertain_objects.classes import CLASSES
 
@@ -321,7 +322,8 @@ def collect(det, ds, *, model: str, T: int = 15, mode: str | None = None, frames
             "data": str(getattr(ds, "root", "")), "split": getattr(ds, "split", None),
             "frame_ids": ids,
             "grid_range": None if spec is None else [list(spec.x_range), list(spec.y_range)],
-            "timing_ms": {"T": t_T, "deterministic": t_1}, "ap": ap, "convergence": conv}
+            "timing_ms": {"T": t_T, "deterministic": t_1}, "ap": ap, "convergence": conv,
+            **flip_record(det)}
     return ModelCache.from_frames(meta, dets, truths, scenes)
 
 

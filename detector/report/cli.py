@@ -24,6 +24,7 @@ import json
 import re
 from pathlib import Path
 
+from detector.flip_cli import add_flip_arguments, apply_flip_arguments
 from uncertain_objects.cli import Command, CommandError
 from uncertain_objects.cli_errors import input_dir, int_at_least, output_dir, staged_dir
 
@@ -67,6 +68,7 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
                    help="frames also timed with one deterministic pass")
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto",
                    help="torch device; auto takes cuda when torch sees one")
+    add_flip_arguments(p)
     p.add_argument("--threads", type=int_at_least(0), default=0,
                    help="torch CPU threads (0 = torch's default)")
     p.add_argument("--seed", type=int, default=0,
@@ -251,9 +253,13 @@ def _provenance_warnings(cals: dict, names: dict, data, split) -> list[str]:
     return out
 
 
+def _flip_names(args: argparse.Namespace) -> list[str]:
+    return [c.strip() for c in (args.flip_tta or "").split(",") if c.strip()]
+
+
 def _reusable_cache(folder: Path, args: argparse.Namespace, ds):
-    """The cache in ``folder`` if it was collected on the same data, split, T and
-    frames as this run asks for, else None."""
+    """The cache in ``folder`` if it was collected on the same data, split, T, frames
+    and mirror augmentation as this run asks for, else None."""
     from detector.report.cache import load_cache
 
     try:
@@ -267,7 +273,10 @@ def _reusable_cache(folder: Path, args: argparse.Namespace, ds):
                                        "deterministic")
     same = (str(Path(meta.get("data", "")).resolve()) == str(Path(args.data).resolve())
             and meta.get("split") == args.split and t_ok
-            and len(meta.get("frame_ids", ())) == frames)
+            and len(meta.get("frame_ids", ())) == frames
+            and meta.get("flip_classes", []) == _flip_names(args)
+            and bool(meta.get("flip_single_pass", False)) == (
+                bool(args.flip_single_pass) and bool(_flip_names(args))))
     return cache if same else None
 
 
@@ -307,6 +316,7 @@ def _run(args: argparse.Namespace) -> int:
                     caches[m] = reused
                     continue
             det = load_detector(m, device=args.device)
+            apply_flip_arguments(det, args)
             cache = collect(det, ds, model=m, T=args.T, frames=args.frames,
                             timing_frames=args.timing_frames,
                             convergence_frames=args.convergence_frames,
