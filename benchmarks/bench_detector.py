@@ -1,5 +1,7 @@
 """Detector speed on the default 320 x 320 grid map: one deterministic pass and the
-three MC schemes at T=15, as ratios measured in one run, plus peak memory.
+three MC schemes at T=15, as ratios measured in one run, plus peak memory; with
+``--flip-tta`` each also with the mirror augmentation for pedestrians, as ratios over
+the augmented one pass.
 
 Run: python benchmarks/bench_detector.py [--threads N] [--repeats R] [--model NAME|CKPT]
 Uses bundled weights when present, else a randomly initialised network (same network
@@ -48,6 +50,9 @@ def main() -> None:
     ap.add_argument("--model", default=None)
     ap.add_argument("--scan", default=None, help="a KITTI velodyne .bin (default: a "
                     "generated box-cluster scan)")
+    ap.add_argument("--flip-tta", action="store_true",
+                    help="also every scheme with the mirror augmentation for pedestrians "
+                         "(the mirrored look one pass), its ratios over the augmented pass")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     from detector.api import Detector, load_detector
@@ -70,31 +75,37 @@ def main() -> None:
     geo = GridGeometry(spec.x_range[0], spec.y_range[0], spec.cell_size)
     model = det.model
 
-    def run(mode, T):
-        return lambda: run_inference(model, grid, geo, T, mode, det.settings)
+    from dataclasses import replace
+
+    mirrored = replace(det.settings, flip_classes=(1,), flip_single_pass=True)
+
+    def run(mode, T, st):
+        return lambda: run_inference(model, grid, geo, T, mode, st)
 
     schemes = [("deterministic (1 pass)", "deterministic", 1), ("anchorwise", "anchorwise", args.T),
                ("batched_head", "batched_head", args.T), ("full_passes", "full_passes", args.T)]
-    best = {name: float("inf") for name, _, _ in schemes}
+    looks = [("", det.settings)] + ([(" + mirror", mirrored)] if args.flip_tta else [])
+    runs = [(name + tag, mode, T, st) for tag, st in looks for name, mode, T in schemes]
+    best = {name: float("inf") for name, _, _, _ in runs}
     with torch.no_grad():
-        for _, mode, T in schemes:  # warm-up
-            run(mode, T)()
+        for _, mode, T, st in runs:  # warm-up
+            run(mode, T, st)()
         # interleaved rounds, minimum per scheme: robust to other load on a shared machine
         for _ in range(args.repeats):
-            for name, mode, T in schemes:
-                best[name] = min(best[name], _time(run(mode, T), 1, warm=False))
+            for name, mode, T, st in runs:
+                best[name] = min(best[name], _time(run(mode, T, st), 1, warm=False))
         n_rois = model(grid, geo)[0][0].shape[0]
         n_det = len(run_inference(model, grid, geo, 1, "deterministic", det.settings))
-    base = best["deterministic (1 pass)"]
-    rows = [(name, T, best[name]) for name, _, T in schemes]
+    rows = [(name, T, best[name], best[schemes[0][0] + tag])
+            for tag, _ in looks for name, _, T in [(n + tag, m, t) for n, m, t in schemes]]
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"detector benchmark: {source}, grid {tuple(grid.shape)}, {n_rois} RoIs, "
           f"{n_det} detections, {args.threads} threads, best of {args.repeats} "
           f"interleaved rounds")
     print(f"grid map build (numpy, {len(pts)} points): {1000 * t_grid:.1f} ms")
-    print(f"{'scheme':<24}{'T':>4}{'ms':>10}{'x one pass':>12}")
-    for name, T, t in rows:
-        print(f"{name:<24}{T:>4}{1000 * t:>10.1f}{t / base:>12.2f}")
+    print(f"{'scheme':<33}{'T':>4}{'ms':>10}{'x one pass':>12}")
+    for name, T, t, base in rows:
+        print(f"{name:<33}{T:>4}{1000 * t:>10.1f}{t / base:>12.2f}")
     print(f"peak resident memory of the process: {peak:.0f} MiB")
 
 

@@ -1,7 +1,8 @@
 """Confident false positives per frame on labelled real scans, and whether the labelled
 pedestrians and cyclists are still found, for the first post-processing (most probable
-class per RoI, class-agnostic NMS), the per-class one, and the per-class one with the
-minimum count of returns off the ground, side by side.
+class per RoI, class-agnostic NMS), the per-class one, the per-class one with the
+minimum count of returns off the ground, and that with the mirror augmentation for
+pedestrians (:mod:`detector.flip_tta`), side by side.
 
 Run: python benchmarks/real_false_positives.py [--data ROOT] [--model NAME|CKPT] [--T 15]
 Default data: the two KITTI frames of ``tests/data/kitti`` (every frame of
@@ -46,7 +47,10 @@ def main() -> None:
         "first (argmax class, agnostic NMS)": dataclasses.replace(base, per_class=False,
                                                                   min_points=0),
         "per-class": dataclasses.replace(base, per_class=True, min_points=0),
-        f"per-class, >= {base.min_points} points": dataclasses.replace(base, per_class=True)}
+        f"per-class, >= {base.min_points} points": dataclasses.replace(base, per_class=True),
+        f"per-class, >= {base.min_points} points, pedestrians also mirrored (one pass)":
+            dataclasses.replace(base, per_class=True, flip_classes=(1,),
+                                flip_single_pass=True)}
     print(f"model {det.config.key}, {len(ids)} frames of {args.data}, T={args.T}, "
           f"score >= {args.min_score}")
     for name, st in variants.items():
