@@ -7,8 +7,9 @@ mirrored grid is a second, different look at the same scene. For the classes ask
 by BEV IoU and their scores averaged; a detection that the other look does not confirm
 keeps half its score (the other look's probability of the class is taken as 0). Boxes
 and covariances stay those of the unmirrored look where it has the detection, so its
-uncertainty calibration still applies; only the ranking changes. Other classes come
-from the unmirrored look alone.
+uncertainty calibration still applies; only the ranking changes. A mirrored look of one
+pass (``flip_single_pass``) only re-scores: it adds no detection of its own. Other
+classes come from the unmirrored look alone.
 """
 
 from __future__ import annotations
@@ -57,15 +58,18 @@ def _match(a: np.ndarray, b: np.ndarray, iou_threshold: float) -> list[tuple[int
 
 
 def fuse_mirrored(det: Detections, mirrored: Detections, classes, iou_threshold: float,
-                  score_threshold: float) -> Detections:
+                  score_threshold: float, add_unconfirmed: bool = True) -> Detections:
     """One frame's detections from the unmirrored look ``det`` and the mirrored look
     (already mapped back by :func:`mirror_detections`).
 
     For each class index in ``classes``: matched pairs (BEV IoU >= ``iou_threshold``)
     keep ``det``'s box and covariance with both looks' scores and class probabilities
-    averaged; unmatched detections of either look keep their own box at half their
-    score; results under ``score_threshold`` are dropped. Every other class is
-    ``det``'s. Ordered by score, highest first.
+    averaged; unmatched detections of ``det``, and with ``add_unconfirmed`` those of the
+    mirrored look, keep their own box at half their score; results under
+    ``score_threshold`` are dropped. Every other class is ``det``'s. Ordered by score,
+    highest first. A mirrored look of one pass without dropout should add nothing
+    (``add_unconfirmed=False``): its boxes carry no epistemic spread, so the
+    calibration of the MC look does not hold for them.
     """
     classes = sorted({int(c) for c in classes})
     keep = ~np.isin(det.labels, classes)
@@ -81,7 +85,8 @@ def fuse_mirrored(det: Detections, mirrored: Detections, classes, iou_threshold:
             both.class_probs = 0.5 * (both.class_probs + mirrored.class_probs[mb])
             parts.append(both)
         parts.append(_halved(det.select(np.setdiff1d(ia, ma))))
-        parts.append(_halved(mirrored.select(np.setdiff1d(ib, mb))))
+        if add_unconfirmed:
+            parts.append(_halved(mirrored.select(np.setdiff1d(ib, mb))))
     out = Detections(*(np.concatenate([getattr(p, f) for p in parts]) for f in
                        ("mean", "cov_epistemic", "cov_aleatoric", "scores", "labels",
                         "class_probs")))

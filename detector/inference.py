@@ -89,8 +89,9 @@ class InferenceSettings:
         (:mod:`detector.flip_tta`; the grid's y range must be symmetric); () (the
         default) runs one look. It doubles the network's work.
     flip_iou : BEV IoU that matches a detection of one look with the other's.
-    flip_single_pass : the mirrored look as one pass without dropout (True) or with the
-        main look's MC scheme and T (False, default).
+    flip_single_pass : the mirrored look as one pass without dropout, which then only
+        re-scores the main look's detections (True), or with the main look's MC scheme
+        and T, adding the detections only it finds at half score (False, default).
     """
 
     score_threshold: float = 0.05
@@ -487,7 +488,8 @@ def run_inference(model: TwoStageDetector, grid: torch.Tensor, geo: GridGeometry
                              f"{geo.y0:g} to {geo.y0 + width:g} m")
         look = (1, MCMode.DETERMINISTIC) if st.flip_single_pass else (T, mode)
         flipped = mirror_detections(_run_inference(model, grid.flip(-1), geo, *look, st))
-        det = fuse_mirrored(det, flipped, st.flip_classes, st.flip_iou, st.score_threshold)
+        det = fuse_mirrored(det, flipped, st.flip_classes, st.flip_iou, st.score_threshold,
+                            add_unconfirmed=not st.flip_single_pass)
     return drop_riders(det, st.rider_ioa) if st.per_class else det
 
 

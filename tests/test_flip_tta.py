@@ -62,6 +62,10 @@ def test_fusion_averages_confirmed_and_halves_unconfirmed_detections():
     np.testing.assert_allclose(out.cov[k], a.cov[0])
     np.testing.assert_allclose(out.class_probs[k], 0.5 * (a.class_probs[0] + b.class_probs[0]))
     np.testing.assert_allclose(out.class_probs.sum(axis=1), 1.0)
+    # a mirrored look that only re-scores adds nothing of its own
+    own = fuse_mirrored(a, b, classes=[1], iou_threshold=0.3, score_threshold=0.0,
+                        add_unconfirmed=False)
+    assert sorted(own.scores.round(6).tolist()) == [0.15, 0.7, 0.9]
     # a pair under the IoU threshold is two unconfirmed detections
     far = fuse_mirrored(a, b, classes=[1], iou_threshold=0.99, score_threshold=0.0)
     assert sorted(far.scores[far.labels == 1].round(6).tolist()) == [0.15, 0.25, 0.3, 0.4]
