@@ -116,6 +116,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    metavar="A", help="with --contingency: the fallbacks' deceleration [m/s^2], "
                    "at most --brake-max (default: --brake-max); below it the hard stop and the "
                    "emergency keep the rest in reserve")
+    p.add_argument("--standstill-gap", type=float_in(0.0, 20.0), default=0.0, metavar="M",
+                   help="the checked ego footprint reaches M metres further ahead, so the "
+                   "ego stops at least that far behind a hull (default 0)")
     p.add_argument("--lead-brake", type=float_in(0.0, 15.0, lo_open=True), default=None,
                    metavar="A", help="with --contingency: check the fallbacks against every "
                    "other vehicle braking at up to A m/s^2 from now to standstill (each "
@@ -199,6 +202,7 @@ def _base_config(args: argparse.Namespace, scenario: str = "cruise"):
                           contingency_s=args.contingency, brake_max=args.brake_max,
                           forward_only=args.forward_only, lead_brake=args.lead_brake,
                           fallback_brake=args.fallback_brake,
+                          standstill_gap=args.standstill_gap,
                           lane_value_s=args.lane_value, lattice=args.lattice)
     except ValueError as exc:
         raise CommandError(str(exc)) from None

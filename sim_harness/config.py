@@ -282,6 +282,10 @@ class PlannerConfig:
     replan_every : policy steps between plans (the plan's controls drive in between).
     gap_margin : longitudinal margin kept behind a hull in the QP [m].
     headway_s : the checked ego footprint reaches this time headway ahead [s].
+    standstill_gap : the checked ego footprint reaches this much further ahead at every
+        speed [m] (0, default: none), so the ego stops at least this far behind a hull:
+        far enough to steer out from behind a stopped car (docs/design.md, "Standstill
+        gap").
     risk_weight : metres of progress one unit of ``risk_bound`` is worth [m].
     risk_top_k : number of best safe candidates (by progress) scored with
         ``risk_bound`` (0: none; 1: only the chosen plan's bound is computed and
@@ -364,6 +368,7 @@ class PlannerConfig:
     replan_every: int = 2
     gap_margin: float = 2.0
     headway_s: float = 0.8
+    standstill_gap: float = 0.0
     risk_weight: float = 20.0
     risk_top_k: int = 3
     n_directions: int = 32
@@ -384,6 +389,9 @@ class PlannerConfig:
     def __post_init__(self) -> None:
         _choice("hull", self.hull, HULL_METHODS)
         _positive("speed_step", self.speed_step)
+        if not (np.isfinite(self.standstill_gap) and self.standstill_gap >= 0):
+            raise ValueError(f"standstill_gap must be finite and >= 0 [m], got "
+                             f"{self.standstill_gap!r}")
         durations = tuple(self.lane_change_durations)
         if not durations or not all(np.isfinite(d) and d > 0 for d in durations):
             raise ValueError(f"lane_change_durations must be positive durations [s], got "

@@ -202,13 +202,14 @@ class Planner:
         zero, except in the last check interval, where it is the fallback's stopping
         distance ``v^2 / (2 a)``, ``a`` its deceleration (:func:`~sim_harness.config.
         fallback_decel`; the fallback has not stopped by the horizon's end when it
-        started fast)."""
+        started fast); ``standstill_gap`` more at every speed."""
         v = np.maximum(v, 0.0)
+        gap = self.cfg.standstill_gap
         if self.commit is None:
-            return self.cfg.headway_s * v
+            return self.cfg.headway_s * v + gap
         m = self.check_every * self.env.substeps
         last = np.arange(v.shape[-1]) >= (self.J - 1) * m
-        return np.where(last, v * v / (2.0 * fallback_decel(self.cfg)), 0.0)
+        return np.where(last, v * v / (2.0 * fallback_decel(self.cfg)), 0.0) + gap
 
     def object_swept(self, hulls: list[Hulls]) -> list[Hulls]:
         """Per check interval j: each object's hulls at j and j + 1 together

@@ -430,6 +430,27 @@ def test_lead_brake_keeps_the_responsibility_sensitive_gap():
         assert rss.plan(ego, 5.0, 2.0, LANES, lead).blocked[keep] == blocked, gap
 
 
+def test_standstill_gap_keeps_the_ego_that_far_behind():
+    """A lead 6 m ahead (bumper to bumper) at the ego's 10 m/s, no time headway. Swept
+    over a 0.4 s check interval both move 4 m, so the checks need more than 4 m plus the
+    standstill gap: keeping the speed is clear with no gap or one of 1.5 m, blocked with
+    2.5 m; the reach is the gap at every speed, plus the headway."""
+    env = EnvConfig()
+    ego = np.array([0.0, -4.0, 0.0, 10.0])
+    keep = 0
+    for gap, blocked in ((0.0, False), (1.5, False), (2.5, True)):
+        pl = Planner(PlannerConfig(hull="median", p=0.95, speed_deltas=(0.0,),
+                                   headway_s=0.0, standstill_gap=gap), env)
+        lead = _predictions(pl, np.array([[11.0, -4.0]]), np.array([[10.0, 0.0]]))
+        assert pl.plan(ego, 5.0, 2.0, LANES, lead).blocked[keep] == blocked, gap
+    pl = Planner(PlannerConfig(hull="median", p=0.95, standstill_gap=3.0), env)
+    np.testing.assert_allclose(pl.reach(np.array([[0.0, 10.0, -1.0]])), [[3.0, 11.0, 3.0]])
+    with pytest.raises(ValueError, match="standstill_gap"):
+        PlannerConfig(standstill_gap=-1.0)
+    with pytest.raises(ValueError, match="standstill_gap"):
+        PlannerConfig(standstill_gap=float("nan"))
+
+
 def test_braking_envelope_stretches_back_by_the_braking_shortfall():
     """Hulls of a lead at 20 m/s forecast at constant speed and of a stopped car: braking
     at 8 m/s^2 the lead falls 20 - 16 = 4 m short after 1 s and 60 - 25 = 35 m after 3 s
