@@ -48,6 +48,8 @@ def main() -> None:
                                                                   min_points=0),
         "per-class": dataclasses.replace(base, per_class=True, min_points=0),
         f"per-class, >= {base.min_points} points": dataclasses.replace(base, per_class=True),
+        f"per-class, >= {base.min_points} points, pedestrians also mirrored":
+            dataclasses.replace(base, per_class=True, flip_classes=(1,)),
         f"per-class, >= {base.min_points} points, pedestrians also mirrored (one pass)":
             dataclasses.replace(base, per_class=True, flip_classes=(1,),
                                 flip_single_pass=True)}
