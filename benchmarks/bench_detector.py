@@ -52,7 +52,8 @@ def main() -> None:
                     "generated box-cluster scan)")
     ap.add_argument("--flip-tta", action="store_true",
                     help="also every scheme with the mirror augmentation for pedestrians "
-                         "(the mirrored look one pass), its ratios over the augmented pass")
+                         "(the mirrored look under the same scheme, and as one pass), "
+                         "ratios over the augmented one pass")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     from detector.api import Detector, load_detector
@@ -77,14 +78,16 @@ def main() -> None:
 
     from dataclasses import replace
 
-    mirrored = replace(det.settings, flip_classes=(1,), flip_single_pass=True)
+    mirrored = replace(det.settings, flip_classes=(1,))
+    mirrored_1 = replace(mirrored, flip_single_pass=True)
 
     def run(mode, T, st):
         return lambda: run_inference(model, grid, geo, T, mode, st)
 
     schemes = [("deterministic (1 pass)", "deterministic", 1), ("anchorwise", "anchorwise", args.T),
                ("batched_head", "batched_head", args.T), ("full_passes", "full_passes", args.T)]
-    looks = [("", det.settings)] + ([(" + mirror", mirrored)] if args.flip_tta else [])
+    looks = [("", det.settings)] + ([(" + mirror", mirrored), (" + mirror 1 pass", mirrored_1)]
+                                    if args.flip_tta else [])
     runs = [(name + tag, mode, T, st) for tag, st in looks for name, mode, T in schemes]
     best = {name: float("inf") for name, _, _, _ in runs}
     with torch.no_grad():
@@ -103,9 +106,9 @@ def main() -> None:
           f"{n_det} detections, {args.threads} threads, best of {args.repeats} "
           f"interleaved rounds")
     print(f"grid map build (numpy, {len(pts)} points): {1000 * t_grid:.1f} ms")
-    print(f"{'scheme':<33}{'T':>4}{'ms':>10}{'x one pass':>12}")
+    print(f"{'scheme':<40}{'T':>4}{'ms':>10}{'x one pass':>12}")
     for name, T, t, base in rows:
-        print(f"{name:<33}{T:>4}{1000 * t:>10.1f}{t / base:>12.2f}")
+        print(f"{name:<40}{T:>4}{1000 * t:>10.1f}{t / base:>12.2f}")
     print(f"peak resident memory of the process: {peak:.0f} MiB")
 
 
