@@ -99,8 +99,8 @@ def main() -> None:
                 best[name] = min(best[name], _time(run(mode, T, st), 1, warm=False))
         n_rois = model(grid, geo)[0][0].shape[0]
         n_det = len(run_inference(model, grid, geo, 1, "deterministic", det.settings))
-    rows = [(name, T, best[name], best[schemes[0][0] + tag])
-            for tag, _ in looks for name, _, T in [(n + tag, m, t) for n, m, t in schemes]]
+    rows = [(name + tag, T, best[name + tag], best[schemes[0][0] + tag])
+            for tag, _ in looks for name, _, T in schemes]
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"detector benchmark: {source}, grid {tuple(grid.shape)}, {n_rois} RoIs, "
           f"{n_det} detections, {args.threads} threads, best of {args.repeats} "

@@ -8,7 +8,7 @@ from dataclasses import replace
 
 from uncertain_objects.cli_errors import CommandError
 
-__all__ = ["add_flip_arguments", "apply_flip_arguments", "flip_record"]
+__all__ = ["add_flip_arguments", "apply_flip_arguments", "flip_record", "requested_flip"]
 
 
 def add_flip_arguments(p: argparse.ArgumentParser) -> None:
@@ -22,22 +22,31 @@ def add_flip_arguments(p: argparse.ArgumentParser) -> None:
                         "(one more network pass per frame instead of T)")
 
 
-def apply_flip_arguments(det, args: argparse.Namespace) -> None:
-    """Set the detector's ``settings.flip_classes`` and ``flip_single_pass`` from the
-    options; unknown class names are a :class:`CommandError` naming the choices."""
+def requested_flip(args: argparse.Namespace) -> dict:
+    """The augmentation the options ask for, in :func:`flip_record`'s form; unknown class
+    names are a :class:`CommandError` naming the choices."""
     from detector.model.anchors import CLASSES
 
     names = [c.strip() for c in (args.flip_tta or "").split(",") if c.strip()]
-    if not names:
-        if args.flip_single_pass:
-            raise CommandError("--flip-single-pass needs --flip-tta CLASSES")
-        return
+    if not names and args.flip_single_pass:
+        raise CommandError("--flip-single-pass needs --flip-tta CLASSES")
     unknown = [c for c in names if c not in CLASSES]
     if unknown:
         raise CommandError(f"--flip-tta: unknown classes {unknown}; choose from "
                            f"{', '.join(CLASSES)}")
-    det.settings = replace(det.settings, flip_classes=tuple(CLASSES.index(c) for c in names),
-                           flip_single_pass=bool(args.flip_single_pass))
+    return {"flip_classes": names, "flip_single_pass": bool(args.flip_single_pass)}
+
+
+def apply_flip_arguments(det, args: argparse.Namespace) -> None:
+    """Set the detector's ``settings.flip_classes`` and ``flip_single_pass`` from the
+    options (:func:`requested_flip`); without ``--flip-tta`` they stay as they are."""
+    from detector.model.anchors import CLASSES
+
+    want = requested_flip(args)
+    if want["flip_classes"]:
+        det.settings = replace(det.settings, flip_single_pass=want["flip_single_pass"],
+                               flip_classes=tuple(CLASSES.index(c)
+                                                  for c in want["flip_classes"]))
 
 
 def flip_record(det) -> dict:

@@ -24,7 +24,7 @@ import json
 import re
 from pathlib import Path
 
-from detector.flip_cli import add_flip_arguments, apply_flip_arguments
+from detector.flip_cli import add_flip_arguments, apply_flip_arguments, requested_flip
 from uncertain_objects.cli import Command, CommandError
 from uncertain_objects.cli_errors import input_dir, int_at_least, output_dir, staged_dir
 
@@ -253,10 +253,6 @@ def _provenance_warnings(cals: dict, names: dict, data, split) -> list[str]:
     return out
 
 
-def _flip_names(args: argparse.Namespace) -> list[str]:
-    return [c.strip() for c in (args.flip_tta or "").split(",") if c.strip()]
-
-
 def _reusable_cache(folder: Path, args: argparse.Namespace, ds):
     """The cache in ``folder`` if it was collected on the same data, split, T, frames
     and mirror augmentation as this run asks for, else None."""
@@ -274,9 +270,9 @@ def _reusable_cache(folder: Path, args: argparse.Namespace, ds):
     same = (str(Path(meta.get("data", "")).resolve()) == str(Path(args.data).resolve())
             and meta.get("split") == args.split and t_ok
             and len(meta.get("frame_ids", ())) == frames
-            and meta.get("flip_classes", []) == _flip_names(args)
-            and bool(meta.get("flip_single_pass", False)) == (
-                bool(args.flip_single_pass) and bool(_flip_names(args))))
+            and {"flip_classes": meta.get("flip_classes", []),
+                 "flip_single_pass": meta.get("flip_single_pass", False)}
+            == requested_flip(args))
     return cache if same else None
 
 
