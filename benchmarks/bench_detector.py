@@ -78,6 +78,7 @@ def main() -> None:
 
     from dataclasses import replace
 
+    plain = replace(det.settings, flip_classes=())
     mirrored = replace(det.settings, flip_classes=(1,))
     mirrored_1 = replace(mirrored, flip_single_pass=True)
 
@@ -86,7 +87,7 @@ def main() -> None:
 
     schemes = [("deterministic (1 pass)", "deterministic", 1), ("anchorwise", "anchorwise", args.T),
                ("batched_head", "batched_head", args.T), ("full_passes", "full_passes", args.T)]
-    looks = [("", det.settings)] + ([(" + mirror", mirrored), (" + mirror 1 pass", mirrored_1)]
+    looks = [("", plain)] + ([(" + mirror", mirrored), (" + mirror 1 pass", mirrored_1)]
                                     if args.flip_tta else [])
     runs = [(name + tag, mode, T, st) for tag, st in looks for name, mode, T in schemes]
     best = {name: float("inf") for name, _, _, _ in runs}

@@ -42,7 +42,7 @@ def main() -> None:
     root = Path(args.data) / "training"
     ids = sorted(p.stem for p in (root / "velodyne").glob("*.bin"))
     det = load_detector(args.model, device="cpu")
-    base = det.settings
+    base = dataclasses.replace(det.settings, flip_classes=())
     variants = {
         "first (argmax class, agnostic NMS)": dataclasses.replace(base, per_class=False,
                                                                   min_points=0),

@@ -19,8 +19,8 @@ from detector.inference import Detections, InferenceSettings, run_inference
 from detector.model.configs import REGISTRY, MCMode, get_config
 from detector.model.detector import GridGeometry, TwoStageDetector
 
-__all__ = ["load_detector", "Detector", "DEFAULT_MODEL", "DEPLOY_SCORE", "WEIGHTS_DIR",
-           "resolve_device", "check_points"]
+__all__ = ["load_detector", "Detector", "DEFAULT_MODEL", "DEPLOY_SCORE", "DEPLOY_FLIP",
+           "WEIGHTS_DIR", "deployed_flip", "resolve_device", "check_points"]
 
 DEFAULT_MODEL = "l1_dropout"
 # Score from which a detection is handed to a planner (``detect`` itself keeps every
@@ -28,6 +28,11 @@ DEFAULT_MODEL = "l1_dropout"
 # The closed-loop harness's ``--min-score`` default, and the level at which confident
 # false positives on real scans are counted (``benchmarks/real_false_positives.py``).
 DEPLOY_SCORE = 0.5
+# The mirror augmentation (:mod:`detector.flip_tta`) each bundled weights file is deployed
+# with, by the file's name: the classes also detected in the mirrored grid map. For the
+# default's pedestrians it is what lifts moderate BEV AP40 on fresh frames over 50 (README,
+# "The detector and its data"); the other files, and checkpoints given by path, run none.
+DEPLOY_FLIP = {"l1_dropout": ("Pedestrian",)}
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 
 
@@ -163,8 +168,18 @@ class Detector:
         return self.detect_detections(points, T, mode, spec).to_uncertain_boxes()
 
 
+def deployed_flip(model: str | Path | None = None, checkpoint: str | Path | None = None
+                  ) -> tuple[str, ...]:
+    """The classes :func:`load_detector` mirrors by default for these arguments: the
+    bundled weights' ``DEPLOY_FLIP`` entry, none for a checkpoint file."""
+    name = DEFAULT_MODEL if model is None else model
+    if checkpoint is not None or not (isinstance(name, str) and name in REGISTRY):
+        return ()
+    return tuple(DEPLOY_FLIP.get(get_config(name).weights, ()))
+
+
 def load_detector(model: str | Path | None = None, *, checkpoint: str | Path | None = None,
-                  device: str = "auto") -> Detector:
+                  device: str = "auto", flip_tta=None) -> Detector:
     """Load a detector.
 
     Parameters
@@ -175,8 +190,17 @@ def load_detector(model: str | Path | None = None, *, checkpoint: str | Path | N
     checkpoint : with a registry key, a checkpoint to use instead of bundled weights;
         it must hold that configuration or one with the same architecture.
     device : 'auto', 'cpu' or 'cuda'.
+    flip_tta : class names (e.g. ``("Pedestrian",)``) also detected in the grid map
+        mirrored across the sensor's x axis (:mod:`detector.flip_tta`, twice the network's
+        work); None (default): what the weights are deployed with (:func:`deployed_flip`:
+        pedestrians for the bundled default, none otherwise); ``()``: none.
     """
     from detector.gridmap import GridSpec
+    from detector.model.anchors import CLASSES
+
+    names = deployed_flip(model, checkpoint) if flip_tta is None else tuple(flip_tta)
+    if isinstance(flip_tta, str) or any(c not in CLASSES for c in names):
+        raise ValueError(f"flip_tta must be class names of {CLASSES}, got {flip_tta!r}")
 
     dev = resolve_device(device)
     name = DEFAULT_MODEL if model is None else model
@@ -196,5 +220,6 @@ def load_detector(model: str | Path | None = None, *, checkpoint: str | Path | N
 
     data = read_checkpoint(path)
     net = model_from_checkpoint(data, config.key if config else None)
-    return Detector(net, GridSpec.from_dict(data["gridspec"]), dev,
+    settings = InferenceSettings(flip_classes=tuple(CLASSES.index(c) for c in names))
+    return Detector(net, GridSpec.from_dict(data["gridspec"]), dev, settings=settings,
                     calibrator=load_calibration_for(path))

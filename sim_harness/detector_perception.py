@@ -9,6 +9,9 @@ detector's own layer settings), and the detector's uncertain boxes are turned in
 road frame (``frame="road"``, the sensor origin at the ego). As in
 :meth:`detector.api.Detector.detect`, detections with fewer than the detector's
 ``settings.min_points`` returns off the ground are dropped (:mod:`detector.evidence`).
+The detector runs without its deployed mirror augmentation for pedestrians
+(:data:`detector.api.DEPLOY_FLIP`): the highway has none, and the second look would
+double the network's work per frame for no detection the planner uses.
 Each detection is matched to a true vehicle by the project's matching rule
 (:func:`uncertain_objects.match_detections`) for the metrics only (``ids``).
 
@@ -47,7 +50,7 @@ def _load(model: str | None, threads: int):
             f"perception 'detector' needs the detector extra (pip install "
             f"'uncertain-objects[detector]'): {exc}") from None
     torch.set_num_threads(int(threads))
-    return load_detector(model, device="cpu")
+    return load_detector(model, device="cpu", flip_tta=())
 
 
 def detector_calibrator(settings: DetectorSettings):

@@ -74,7 +74,9 @@ def test_evaluate_command_tiny_model_then_redraw(tiny_kitti, tiny_checkpoint, tm
     with pytest.raises(AssertionError, match="must not load"):
         main([a if a != "2" or i != args.index("--frames") + 1 else "1"
               for i, a in enumerate(args)] + ["--resume"])
-    # ... or in the mirror augmentation
+    # ... or in the mirror augmentation; none asked for explicitly is what a checkpoint
+    # file is deployed with, so the cache serves
+    assert main(args + ["--resume", "--flip-tta", "none"]) == 0
     with pytest.raises(AssertionError, match="must not load"):
         main(args + ["--resume", "--flip-tta", "Pedestrian"])
 

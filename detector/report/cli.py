@@ -24,7 +24,7 @@ import json
 import re
 from pathlib import Path
 
-from detector.flip_cli import add_flip_arguments, apply_flip_arguments, requested_flip
+from detector.flip_cli import add_flip_arguments, apply_flip_arguments, expected_flip
 from uncertain_objects.cli import Command, CommandError
 from uncertain_objects.cli_errors import input_dir, int_at_least, output_dir, staged_dir
 
@@ -153,6 +153,8 @@ def _write_report(caches, calibrations, out: Path, settings, calibration_names, 
         report["models"][name] = {
             "display_name": title, "config": meta.get("config"), "mode": meta.get("mode"),
             "T": meta.get("T"), "n_frames": cache.n_frames,
+            "flip_classes": list(meta.get("flip_classes", [])),
+            "flip_single_pass": bool(meta.get("flip_single_pass", False)),
             "n_detections": int(len(cache.det["scores"])), "n_matched": int(len(di)),
             "calibration": (calibration_names or {}).get(name) if cal is not None else None,
             "ap": ap_summary(meta), "ap_full": meta.get("ap"), "timing": timing_summary(meta),
@@ -253,7 +255,7 @@ def _provenance_warnings(cals: dict, names: dict, data, split) -> list[str]:
     return out
 
 
-def _reusable_cache(folder: Path, args: argparse.Namespace, ds):
+def _reusable_cache(folder: Path, args: argparse.Namespace, ds, model):
     """The cache in ``folder`` if it was collected on the same data, split, T, frames
     and mirror augmentation as this run asks for, else None."""
     from detector.report.cache import load_cache
@@ -272,7 +274,7 @@ def _reusable_cache(folder: Path, args: argparse.Namespace, ds):
             and len(meta.get("frame_ids", ())) == frames
             and {"flip_classes": meta.get("flip_classes", []),
                  "flip_single_pass": meta.get("flip_single_pass", False)}
-            == requested_flip(args))
+            == expected_flip(args, model))
     return cache if same else None
 
 
@@ -306,7 +308,7 @@ def _run(args: argparse.Namespace) -> int:
         check_frames(ds, args.frames, labels=True)
         for m in models:
             if args.resume:
-                reused = _reusable_cache(cache_root / _slug(m), args, ds)
+                reused = _reusable_cache(cache_root / _slug(m), args, ds, m)
                 if reused is not None:
                     print(f"evaluate: {m}: reusing {cache_root / _slug(m)}")
                     caches[m] = reused

@@ -39,7 +39,11 @@ def _ap_table(report: dict) -> list[str]:
     for name, m in report["models"].items():
         ap = m["ap"]
         t = m["timing"]
-        rows.append([f"{m['display_name']} (`{name}`)", str(m["mode"]), str(m["T"])]
+        scheme = str(m["mode"])
+        if m.get("flip_classes"):
+            look = "one pass" if m.get("flip_single_pass") else "same scheme"
+            scheme += f" + mirror ({', '.join(m['flip_classes'])}; {look})"
+        rows.append([f"{m['display_name']} (`{name}`)", scheme, str(m["T"])]
                     + [_f(ap[c]["ap40"]) for c in CLASSES] + [_f(ap[c]["ap11"]) for c in CLASSES]
                     + [_f(t["T"]["median_ms"], 0), _f(t["deterministic"]["median_ms"], 0)])
     return _table(head, rows)
@@ -139,7 +143,8 @@ def render_report(report: dict) -> str:
     lines += ["## Detection accuracy and inference time (cf. the paper's Table II)", "",
               "BEV AP at moderate difficulty [%]; median time per frame (grid map and "
               "post-processing included) with the configuration's MC scheme at T passes "
-              "and with one deterministic pass.", ""]
+              "and with one deterministic pass (with the mirror augmentation, both looks: "
+              "`detector.flip_tta`).", ""]
     lines += _ap_table(report) + [""]
     lines += ["## Number of forward passes", "",
               "Std over repeated runs of each reference object's score and total variance "
