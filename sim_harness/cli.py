@@ -119,6 +119,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--standstill-gap", type=float_in(0.0, 20.0), default=0.0, metavar="M",
                    help="the checked ego footprint reaches M metres further ahead, so the "
                    "ego stops at least that far behind a hull (default 0)")
+    p.add_argument("--standstill-gap-speed", type=float_in(0.0, 100.0, lo_open=True),
+                   default=float("inf"), metavar="V", help="the standstill gap shrinks "
+                   "linearly to none at V m/s (default: the full gap at every speed)")
     p.add_argument("--lead-brake", type=float_in(0.0, 15.0, lo_open=True), default=None,
                    metavar="A", help="with --contingency: check the fallbacks against every "
                    "other vehicle braking at up to A m/s^2 from now to standstill (each "
@@ -203,6 +206,7 @@ def _base_config(args: argparse.Namespace, scenario: str = "cruise"):
                           forward_only=args.forward_only, lead_brake=args.lead_brake,
                           fallback_brake=args.fallback_brake,
                           standstill_gap=args.standstill_gap,
+                          standstill_gap_speed=args.standstill_gap_speed,
                           lane_value_s=args.lane_value, lattice=args.lattice)
     except ValueError as exc:
         raise CommandError(str(exc)) from None

@@ -286,6 +286,9 @@ class PlannerConfig:
         speed [m] (0, default: none), so the ego stops at least this far behind a hull:
         far enough to steer out from behind a stopped car (docs/design.md, "Standstill
         gap").
+    standstill_gap_speed : the gap shrinks linearly from ``standstill_gap`` at standstill
+        to none at this speed [m/s] (inf, default: the full gap at every speed), so that it
+        keeps the ego back from a stopped car without making it brake for a cut-in at speed.
     risk_weight : metres of progress one unit of ``risk_bound`` is worth [m].
     risk_top_k : number of best safe candidates (by progress) scored with
         ``risk_bound`` (0: none; 1: only the chosen plan's bound is computed and
@@ -369,6 +372,7 @@ class PlannerConfig:
     gap_margin: float = 2.0
     headway_s: float = 0.8
     standstill_gap: float = 0.0
+    standstill_gap_speed: float = float("inf")
     risk_weight: float = 20.0
     risk_top_k: int = 3
     n_directions: int = 32
@@ -392,6 +396,9 @@ class PlannerConfig:
         if not (np.isfinite(self.standstill_gap) and self.standstill_gap >= 0):
             raise ValueError(f"standstill_gap must be finite and >= 0 [m], got "
                              f"{self.standstill_gap!r}")
+        if not self.standstill_gap_speed > 0:  # nan fails too
+            raise ValueError(f"standstill_gap_speed must be > 0 [m/s] (inf: every speed), "
+                             f"got {self.standstill_gap_speed!r}")
         durations = tuple(self.lane_change_durations)
         if not durations or not all(np.isfinite(d) and d > 0 for d in durations):
             raise ValueError(f"lane_change_durations must be positive durations [s], got "

@@ -202,14 +202,24 @@ class Planner:
         zero, except in the last check interval, where it is the fallback's stopping
         distance ``v^2 / (2 a)``, ``a`` its deceleration (:func:`~sim_harness.config.
         fallback_decel`; the fallback has not stopped by the horizon's end when it
-        started fast); ``standstill_gap`` more at every speed."""
+        started fast); plus the standstill gap, ``standstill_gap`` at standstill and
+        shrinking linearly to 0 at ``standstill_gap_speed`` (:meth:`gap`)."""
         v = np.maximum(v, 0.0)
-        gap = self.cfg.standstill_gap
+        gap = self.gap(v)
         if self.commit is None:
             return self.cfg.headway_s * v + gap
         m = self.check_every * self.env.substeps
         last = np.arange(v.shape[-1]) >= (self.J - 1) * m
         return np.where(last, v * v / (2.0 * fallback_decel(self.cfg)), 0.0) + gap
+
+    def gap(self, v: np.ndarray) -> np.ndarray | float:
+        """The standstill gap [m] at speeds v >= 0 [m/s]: ``standstill_gap`` times
+        ``1 - v / standstill_gap_speed``, not below 0 (the full gap when that speed is
+        inf)."""
+        g, vs = self.cfg.standstill_gap, self.cfg.standstill_gap_speed
+        if g == 0.0 or not np.isfinite(vs):
+            return g
+        return g * np.clip(1.0 - v / vs, 0.0, 1.0)
 
     def object_swept(self, hulls: list[Hulls]) -> list[Hulls]:
         """Per check interval j: each object's hulls at j and j + 1 together

@@ -38,6 +38,28 @@ def test_qp_respects_the_gap():
     assert np.all(s <= 30.0 + 1e-3) and v.min() >= -1e-6
 
 
+def test_qp_closed_form_is_the_solvers_optimum_and_only_serves_when_nothing_binds():
+    """Random references the unconstrained minimiser meets (small changes, far gaps):
+    the closed form serves them and equals the solver's optimum; a reference that needs
+    more than the acceleration bound, or a gap that binds, goes to the solver."""
+    n, dt = 16, 0.2
+    qp = SpeedQP(n, dt, 2.0, 5.0)
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        v0 = rng.uniform(5.0, 30.0)
+        v_ref = v0 + np.cumsum(rng.uniform(-0.05, 0.05, n))
+        s_max = np.where(rng.random(n) < 0.5, NO_GAP, v0 * qp.t + 50.0)
+        before = qp.closed_form, qp.solves
+        v = qp.solve(v0, v_ref, s_max)
+        assert (qp.closed_form, qp.solves) == (before[0] + 1, before[1])
+        np.testing.assert_allclose(v, qp._solve_qp(v0, v_ref, s_max), atol=1e-6)
+    served = qp.closed_form
+    v = qp.solve(20.0, np.full(n, 30.0), np.full(n, NO_GAP))  # would need a > 2 m/s^2
+    assert qp.closed_form == served and np.all(np.diff(np.r_[20.0, v]) <= 2.0 * dt + 1e-4)
+    v = qp.solve(20.0, np.full(n, 20.0), np.full(n, 30.0))  # the gap of the test above
+    assert qp.closed_form == served and v[-1] < 15.0
+
+
 def test_convex_hulls_ccw_and_area():
     sq = np.array([[0, 0], [2, 0], [2, 1], [0, 1], [1, 0.5]], float)
     verts, counts = convex_hulls([sq])
@@ -449,6 +471,27 @@ def test_standstill_gap_keeps_the_ego_that_far_behind():
         PlannerConfig(standstill_gap=-1.0)
     with pytest.raises(ValueError, match="standstill_gap"):
         PlannerConfig(standstill_gap=float("nan"))
+
+
+def test_standstill_gap_fades_linearly_with_speed():
+    """The set-up above with a 2.5 m gap that fades to none at a given speed: at the
+    ego's 10 m/s the gap is 2.5 (1 - 10 / V), clear below the 2 m boundary (V = 40:
+    1.875 m; V = 5: none) and blocked above it (V = 100: 2.25 m). The reach: the full gap
+    at standstill, half at V / 2, none from V on."""
+    env = EnvConfig()
+    ego = np.array([0.0, -4.0, 0.0, 10.0])
+    for speed, blocked in ((5.0, False), (40.0, False), (100.0, True)):
+        pl = Planner(PlannerConfig(hull="median", p=0.95, speed_deltas=(0.0,), headway_s=0.0,
+                                   standstill_gap=2.5, standstill_gap_speed=speed), env)
+        lead = _predictions(pl, np.array([[11.0, -4.0]]), np.array([[10.0, 0.0]]))
+        assert pl.plan(ego, 5.0, 2.0, LANES, lead).blocked[0] == blocked, speed
+    pl = Planner(PlannerConfig(hull="median", p=0.95, headway_s=0.0, standstill_gap=3.0,
+                               standstill_gap_speed=6.0), env)
+    np.testing.assert_allclose(pl.reach(np.array([[0.0, 3.0, 6.0, 30.0, -1.0]])),
+                               [[3.0, 1.5, 0.0, 0.0, 3.0]])
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="standstill_gap_speed"):
+            PlannerConfig(standstill_gap_speed=bad)
 
 
 def test_braking_envelope_stretches_back_by_the_braking_shortfall():

@@ -188,6 +188,11 @@ def test_cli_scene_defaults_to_the_scenarios_and_options_override():
     assert rb.planner.fallback_brake == 6.0 and rb.planner.brake_max == 8.0
     with pytest.raises(CommandError, match="fallback_brake"):
         _base_config(_args("--fallback-brake", "6"), "cruise")  # over the default 5
+    # the standstill gap and the speed it fades out at
+    assert cruise.planner.standstill_gap == 0.0
+    assert cruise.planner.standstill_gap_speed == float("inf")
+    sg = _base_config(_args("--standstill-gap", "4", "--standstill-gap-speed", "5"), "cruise")
+    assert (sg.planner.standstill_gap, sg.planner.standstill_gap_speed) == (4.0, 5.0)
 
 
 def _row(scenario, hull, seed, distance, pairs, missed, alarms, events=0, hits=0,
