@@ -22,8 +22,8 @@ import numpy as np
 
 from sim_harness.forecast_model import ForecastFit, predicted_covariance
 from sim_harness.tracker import Tracks
-from uncertain_objects import UncertainBoxes, predict
-from uncertain_objects.prediction import predict_arrays
+from uncertain_objects import UncertainBoxes
+from uncertain_objects.prediction import predict_arrays, predict_over, time_invariant_parts
 
 #: Deceleration beyond which a braking-aware forecast extrapolates it [m/s^2]: well
 #: above the acceleration estimate's noise on steady traffic, well below hard braking.
@@ -84,7 +84,7 @@ def predict_tracks(tracks: Tracks, times: np.ndarray, process_noise,
     if len(boxes) == 0:
         return [boxes for _ in times]
     if forecast is None:
-        out = [predict(boxes, tracks.P, float(t), process_noise) for t in times]
+        out = predict_over(boxes, tracks.P, [float(t) for t in times], process_noise)
         if braking:
             out = [_braking(b, tracks, float(t)) for b, t in zip(out, times)]
         return out if lanes_y is None else _in_lanes(out, tracks, lanes_y)
@@ -92,9 +92,10 @@ def predict_tracks(tracks: Tracks, times: np.ndarray, process_noise,
     vel = np.asarray(tracks.x[:, 2:4], dtype=np.float64)
     P = np.asarray(tracks.P, dtype=np.float64)
     out = []
+    fixed = time_invariant_parts(boxes.cov, P)
     for t, add in zip(times, extra):
         # predict's arrays, the fit's covariance added, then one validated box batch
-        mean, cov, P_t = predict_arrays(boxes.mean, boxes.cov, P, vel, float(t), 0.0)
+        mean, cov, P_t = predict_arrays(boxes.mean, boxes.cov, P, vel, float(t), 0.0, fixed)
         cov[:, :2, :2] += add
         if braking:
             mean[:, 0] += braking_displacement(vel[:, 0], tracks.accel, float(t)) \

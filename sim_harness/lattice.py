@@ -14,6 +14,7 @@ are returned at the check times ``dt, 2 dt, ..., T dt`` after now.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -193,22 +194,26 @@ def idm_profile(v0: float, lead_gap: float, lead_speed: float, times: np.ndarray
     h = cfg.dt / n_sub
     x, v, gap = 0.0, float(v0), float(lead_gap)
     b = cfg.idm_comfort_brake
+    # plain floats and math in the inner loop (the same arithmetic as numpy's scalars,
+    # a fraction of their call overhead)
+    a_max, brake, v_max, delta = cfg.accel_max, cfg.brake, cfg.max_speed, cfg.idm_delta
+    s0, tg, root = cfg.idm_min_gap, cfg.idm_time_gap, 2 * math.sqrt(cfg.accel_max * b)
+    lead = math.isfinite(gap)
     out = np.empty((3, times.size))
     for k in range(times.size):
         for _ in range(n_sub):
-            free = 1.0 - (v / cfg.max_speed) ** cfg.idm_delta
+            free = 1.0 - (v / v_max) ** delta
             inter = 0.0
-            if np.isfinite(gap):
-                s_star = cfg.idm_min_gap + max(0.0, v * cfg.idm_time_gap
-                                               + v * (v - lead_speed) / (2 * np.sqrt(
-                                                   cfg.accel_max * b)))
+            if lead:
+                s_star = s0 + max(0.0, v * tg + v * (v - lead_speed) / root)
                 inter = (s_star / max(gap, 0.1)) ** 2
-            a = float(np.clip(cfg.accel_max * (free - inter), -cfg.brake, cfg.accel_max))
+            a = min(max(a_max * (free - inter), -brake), a_max)
             if v + a * h < 0:  # stop, never reverse
                 a = -v / h
             x += v * h + 0.5 * a * h * h
             v += a * h
-            gap += (lead_speed - v) * h if np.isfinite(gap) else 0.0
+            if lead:
+                gap += (lead_speed - v) * h
         out[:, k] = x, v, a
     return out[0], out[1], out[2]
 

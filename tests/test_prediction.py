@@ -193,3 +193,40 @@ def test_bad_input(kwargs, field):
     with pytest.raises(ValueError, match=field):
         predict(box, args["state_cov"], args["dt"], args["process_noise"],
                 velocity=args["velocity"])
+
+
+def test_predict_over_is_predict_at_each_time_to_the_bit():
+    """Several times from one state, the time-independent parts computed once: the same
+    numbers as one predict per time, also for rank-deficient tracker and box covariances
+    (a zero position block, a rank-one one) and at t = 0; its input errors are predict's."""
+    from uncertain_objects.prediction import predict_over
+
+    rng = np.random.default_rng(7)
+    boxes, Ps = [], []
+    for k in range(5):
+        a = rng.standard_normal((6, 6)) * 0.2
+        cov = a @ a.T
+        b = rng.standard_normal((4, 4)) * 0.5
+        P = b @ b.T
+        if k == 1:
+            P[:2, :] = P[:, :2] = 0.0  # position known exactly
+        if k == 2:
+            u = rng.standard_normal((6, 1))
+            cov = u @ u.T  # rank one
+        boxes.append(UncertainBox(rng.normal(size=6) + [0, 0, 1.4, 0.6, 0, 1], cov=cov))
+        Ps.append(P)
+    batch, Ps, vel = UncertainBoxes.from_list(boxes), np.array(Ps), rng.normal(size=(5, 2))
+    times = [0.0, 0.4, 1.3, 3.2]
+    for q in (0.0, (0.7, 0.2)):
+        many = predict_over(batch, Ps, times, q, velocity=vel)
+        for t, got in zip(times, many):
+            one = predict(batch, Ps, t, q, velocity=vel)
+            np.testing.assert_array_equal(got.mean, one.mean)
+            np.testing.assert_array_equal(got.cov, one.cov)
+            np.testing.assert_array_equal(got.velocity_cov, one.velocity_cov)
+    with pytest.raises(ValueError, match="dt"):
+        predict_over(batch, Ps, [1.0, -1.0], 0.0, velocity=vel)
+    with pytest.raises(ValueError, match="velocity"):
+        predict_over(batch, Ps, times, 0.0, velocity=[1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match="state_cov"):
+        predict_over(batch, -Ps, times, 0.0, velocity=vel)

@@ -320,3 +320,38 @@ def test_risk_bounds_edges():
         risk_bounds([[ego], [ego, ego]], [[box]])
     with pytest.raises(ValueError, match="rtol"):
         risk_bounds([[ego]], [[box]], rtol=-1)
+
+
+def test_swept_sets_by_batch_are_the_per_pair_hulls_to_the_bit():
+    """The batch path of the swept ego sets (one shapely call, each hull started at its
+    lexicographically smallest vertex) gives the very vertices of
+    ``swept_polygon`` pair by pair: pure translations along the heading (collinear
+    edges), standing still (both footprints equal), turns, footprints given clockwise,
+    and a footprint with a repeated vertex, which only the per-pair path normalises."""
+    from uncertain_objects.geometry import swept_polygon
+    from uncertain_objects.probability import _swept_batch, _trajectory_sets
+
+    rng = np.random.default_rng(12)
+
+    def per_pair(tr):
+        foot = [as_polygon(e) for e in tr]
+        return [swept_polygon(foot[t], foot[t + 1]) for t in range(len(foot) - 1)] + [foot[-1]]
+
+    t = np.arange(6.0)
+    cases = [box_corners(5 * t, np.zeros(6), 0.0, 4.5, 1.9),  # straight ahead
+             box_corners(np.full(6, 3.0), np.full(6, 1.0), 0.3, 4.5, 1.9),  # standing
+             box_corners(5 * t, 0.1 * t ** 2, 0.05 * t, 4.5, 1.9)]  # turning
+    cases += [box_corners(np.cumsum(rng.uniform(0, 6, 6)), rng.normal(0, 0.5, 6),
+                          rng.normal(0, 0.4, 6), 4.5, 1.9) for _ in range(30)]
+    for tr in cases:
+        for given in (tr, tr[:, ::-1]):
+            fast = _swept_batch(given)
+            assert fast is not None
+            ref = per_pair(given)
+            assert len(fast) == len(ref)
+            for a, b in zip(fast, ref):
+                np.testing.assert_array_equal(a, b)
+    repeated = np.concatenate([cases[0], cases[0][:, :1]], axis=1)  # (T, 5, 2)
+    assert _swept_batch(repeated) is None
+    for a, b in zip(_trajectory_sets(repeated, True), per_pair(repeated)):
+        np.testing.assert_array_equal(a, b)

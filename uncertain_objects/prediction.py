@@ -139,9 +139,20 @@ def _sqrt_and_pinv_sqrt(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return (V * sq[..., None, :]) @ Vt, (V * inv[..., None, :]) @ Vt
 
 
+def time_invariant_parts(cov: np.ndarray, state_cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The parts of :func:`predict_arrays` that do not depend on the time: the boxes'
+    position-to-shape cross-covariance carried over to the tracker's position
+    covariance, ``C0`` (N, 2, 4), and that covariance's pseudo-inverse (N, 2, 2)."""
+    Pxx = state_cov[:, :2, :2]
+    sq_x, isq_x = _sqrt_and_pinv_sqrt(Pxx)
+    _, isq_0 = _sqrt_and_pinv_sqrt(cov[:, :2, :2])
+    return sq_x @ isq_0 @ cov[:, :2, 2:], isq_x @ isq_x
+
+
 def predict_arrays(mean: np.ndarray, cov: np.ndarray, state_cov: np.ndarray,
-                   velocity: np.ndarray, dt: float,
-                   process_noise: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                   velocity: np.ndarray, dt: float, process_noise: float,
+                   fixed: tuple[np.ndarray, np.ndarray] | None = None
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Array form of :func:`predict` for N objects.
 
     Parameters
@@ -154,6 +165,9 @@ def predict_arrays(mean: np.ndarray, cov: np.ndarray, state_cov: np.ndarray,
         Mean velocities [m/s], sensor frame.
     dt : float, process_noise : float or (2,)
         See :func:`transition`.
+    fixed : the time-independent parts of the same ``cov`` and ``state_cov``
+        (:func:`time_invariant_parts`), when several times are predicted from one state; None:
+        computed here.
 
     Returns
     -------
@@ -164,15 +178,8 @@ def predict_arrays(mean: np.ndarray, cov: np.ndarray, state_cov: np.ndarray,
     P_new = F @ P @ F.T + Q
     m = np.array(mean, dtype=np.float64, copy=True)
     m[:, :2] += dt * velocity
-    P0 = cov[:, :2, :2]
-    C = cov[:, :2, 2:]
-    Pxx = P[:, :2, :2]
-    sq_x, _ = _sqrt_and_pinv_sqrt(Pxx)
-    _, isq_0 = _sqrt_and_pinv_sqrt(P0)
-    C0 = sq_x @ isq_0 @ C
-    _, isq_x = _sqrt_and_pinv_sqrt(Pxx)
-    Pxx_pinv = isq_x @ isq_x
-    cross = (Pxx + dt * P[:, 2:, :2]) @ Pxx_pinv @ C0
+    C0, Pxx_pinv = time_invariant_parts(cov, P) if fixed is None else fixed
+    cross = (P[:, :2, :2] + dt * P[:, 2:, :2]) @ Pxx_pinv @ C0
     c = np.array(cov, dtype=np.float64, copy=True)
     c[:, :2, :2] = P_new[:, :2, :2]
     c[:, :2, 2:] = cross
@@ -238,6 +245,46 @@ def predict(box: UncertainBox | UncertainBoxes, state_cov: np.ndarray, dt: float
     out = boxes.replace_arrays(mean=mean, cov=cov, var_epistemic=None, var_aleatoric=None,
                                velocity=vel, velocity_cov=P_new[:, 2:, 2:])
     return out[0] if single else out
+
+
+def predict_over(boxes: UncertainBoxes, state_cov: np.ndarray, times, process_noise=0.0,
+                 *, velocity: np.ndarray | None = None) -> list[UncertainBoxes]:
+    """:func:`predict` of a batch to several times at once: ``[predict(boxes, state_cov,
+    t, process_noise, velocity=velocity) for t in times]``, the same numbers, with the
+    inputs checked and the time-independent parts computed once.
+
+    >>> b = UncertainBoxes.from_poses([0.0], [0.0], [0.0], 4.0, 2.0, std_x=0.3,
+    ...                               std_y=0.3)
+    >>> out = predict_over(b, np.diag([0.1, 0.1, 1.0, 1.0]), [0.0, 2.0],
+    ...                    velocity=[[10.0, 0.0]])
+    >>> [round(float(o.mean[0, 0]), 1) for o in out]
+    [0.0, 20.0]
+    """
+    boxes, _ = as_batch(boxes, "boxes")
+    n = len(boxes)
+    P = _check_state_cov(state_cov, n)
+    if velocity is None:
+        if boxes.velocity is None:
+            raise ValueError("velocity is needed: the boxes carry none")
+        velocity = boxes.velocity
+    try:
+        vel = np.asarray(velocity, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"velocity must be numeric, got {velocity!r}") from None
+    if vel.shape == (2,):
+        vel = np.broadcast_to(vel, (n, 2))
+    if vel.shape != (n, 2):
+        raise ValueError(f"velocity must have shape (2,) or ({n}, 2), got shape {vel.shape}")
+    vel = check_finite("velocity", vel)
+    fixed = time_invariant_parts(boxes.cov, P)
+    out = []
+    for dt in times:
+        mean, cov, P_new = predict_arrays(boxes.mean, boxes.cov, P, vel, dt, process_noise,
+                                          fixed)
+        out.append(boxes.replace_arrays(mean=mean, cov=cov, var_epistemic=None,
+                                        var_aleatoric=None, velocity=vel,
+                                        velocity_cov=P_new[:, 2:, 2:]))
+    return out
 
 
 def predict_state_cov(state_cov: np.ndarray, dt: float, process_noise: float = 0.0) -> np.ndarray:

@@ -34,6 +34,7 @@ from uncertain_objects.bound_split import split_bounds
 from uncertain_objects.boxes import UncertainBox, UncertainBoxes, as_batch, box_corners
 from uncertain_objects.geometry import (
     as_polygon,
+    as_polygons,
     halfplane_separation,
     intersects_many,
     max_separation_many,
@@ -41,6 +42,7 @@ from uncertain_objects.geometry import (
 )
 from uncertain_objects.hull_joint import joint_halfplanes
 from uncertain_objects.hulls_batch import Hulls
+from uncertain_objects.polygons import convex_hulls
 from uncertain_objects.sampling import sample_footprints
 from uncertain_objects.stats import clopper_pearson
 
@@ -330,12 +332,41 @@ def collision_probability_bound(ego: object, box: UncertainBox, rtol: float = 0.
     return float(_split_bounds(poly[None], box.mean[None], box.cov[None], rtol, split)[0])
 
 
+def _swept_batch(traj: np.ndarray) -> list[np.ndarray] | None:
+    """The swept sets of :func:`_trajectory_sets` for footprints (T, K, 2) by batch paths
+    (:func:`~uncertain_objects.geometry.as_polygons`, one shapely call for every hull):
+    the same vertices, each hull started at its lexicographically smallest vertex as
+    :func:`~uncertain_objects.geometry.convex_hull_points` starts it. None when a
+    footprint or a hull needs :func:`~uncertain_objects.geometry.as_polygon` (its
+    normalisation or its error message)."""
+    foot, ok = as_polygons(traj)
+    if not ok.all() or len(foot) < 2:
+        return None
+    verts, counts = convex_hulls(np.concatenate([foot[:-1], foot[1:]], axis=1))
+    out: list = [None] * len(verts)
+    for k in np.unique(counts):
+        rows = np.flatnonzero(counts == k)
+        v = verts[rows, :k]
+        first = np.lexsort((v[..., 1], v[..., 0]), axis=-1)[:, 0]  # min x, then min y
+        idx = (first[:, None] + np.arange(k)[None, :]) % k
+        polys, good = as_polygons(np.take_along_axis(v, idx[..., None], axis=1))
+        if not good.all():
+            return None
+        for r, q in zip(rows, polys):
+            out[r] = q
+    return out + [foot[-1]]
+
+
 def _trajectory_sets(ego_trajectory: object, swept: bool) -> list[np.ndarray]:
     if isinstance(ego_trajectory, np.ndarray):
         if ego_trajectory.ndim != 3 or ego_trajectory.shape[2] != 2:
             raise ValueError(
                 f"ego_trajectory must have shape (T, K, 2), got {ego_trajectory.shape}"
             )
+        if swept:
+            sets = _swept_batch(ego_trajectory.astype(np.float64, copy=False))
+            if sets is not None:
+                return sets
     foot = [as_polygon(e, f"ego_trajectory[{t}]") for t, e in enumerate(ego_trajectory)]
     if not foot:
         raise ValueError("ego_trajectory holds no footprints")
