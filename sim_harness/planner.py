@@ -190,8 +190,9 @@ class Planner:
                                                              np.sin(f[..., 2])], axis=-1)
         ahead = corners[:, :, :2] + reach[:, :, None, :]  # the two front corners, moved
         pts = np.concatenate([corners, ahead], axis=2)  # (C, F, 6, 2)
-        sets = np.stack([pts[i, j * m:(j + 1) * m + 1].reshape(-1, 2)
-                         for i in range(c) for j in range(self.J)])
+        # interval j holds fine steps j m .. (j + 1) m: one gather for every candidate
+        steps = np.arange(self.J)[:, None] * m + np.arange(m + 1)[None, :]  # (J, m + 1)
+        sets = pts[:, steps].reshape(c * self.J, -1, 2)
         verts, counts = convex_hulls(sets)
         flat = [verts[k, :counts[k]] for k in range(len(counts))]
         return [flat[i * self.J:(i + 1) * self.J] for i in range(c)]
