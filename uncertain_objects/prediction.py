@@ -187,6 +187,26 @@ def predict_arrays(mean: np.ndarray, cov: np.ndarray, state_cov: np.ndarray,
     return m, c, P_new
 
 
+def _check_inputs(boxes: UncertainBoxes, state_cov: object, velocity: object
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`predict`'s tracker covariances (N, 4, 4) and velocities (N, 2), checked."""
+    n = len(boxes)
+    P = _check_state_cov(state_cov, n)
+    if velocity is None:
+        if boxes.velocity is None:
+            raise ValueError("velocity is needed: the boxes carry none")
+        velocity = boxes.velocity
+    try:
+        vel = np.asarray(velocity, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"velocity must be numeric, got {velocity!r}") from None
+    if vel.shape == (2,):
+        vel = np.broadcast_to(vel, (n, 2))
+    if vel.shape != (n, 2):
+        raise ValueError(f"velocity must have shape (2,) or ({n}, 2), got shape {vel.shape}")
+    return P, check_finite("velocity", vel)
+
+
 def predict(box: UncertainBox | UncertainBoxes, state_cov: np.ndarray, dt: float,
             process_noise=0.0, *, velocity: np.ndarray | None = None
             ) -> UncertainBox | UncertainBoxes:
@@ -226,21 +246,7 @@ def predict(box: UncertainBox | UncertainBoxes, state_cov: np.ndarray, dt: float
     (20.0, 4.1)
     """
     boxes, single = as_batch(box, "box")
-    n = len(boxes)
-    P = _check_state_cov(state_cov, n)
-    if velocity is None:
-        if boxes.velocity is None:
-            raise ValueError("velocity is needed: the boxes carry none")
-        velocity = boxes.velocity
-    try:
-        vel = np.asarray(velocity, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"velocity must be numeric, got {velocity!r}") from None
-    if vel.shape == (2,):
-        vel = np.broadcast_to(vel, (n, 2))
-    if vel.shape != (n, 2):
-        raise ValueError(f"velocity must have shape (2,) or ({n}, 2), got shape {vel.shape}")
-    vel = check_finite("velocity", vel)
+    P, vel = _check_inputs(boxes, state_cov, velocity)
     mean, cov, P_new = predict_arrays(boxes.mean, boxes.cov, P, vel, dt, process_noise)
     out = boxes.replace_arrays(mean=mean, cov=cov, var_epistemic=None, var_aleatoric=None,
                                velocity=vel, velocity_cov=P_new[:, 2:, 2:])
@@ -261,21 +267,7 @@ def predict_over(boxes: UncertainBoxes, state_cov: np.ndarray, times, process_no
     [0.0, 20.0]
     """
     boxes, _ = as_batch(boxes, "boxes")
-    n = len(boxes)
-    P = _check_state_cov(state_cov, n)
-    if velocity is None:
-        if boxes.velocity is None:
-            raise ValueError("velocity is needed: the boxes carry none")
-        velocity = boxes.velocity
-    try:
-        vel = np.asarray(velocity, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"velocity must be numeric, got {velocity!r}") from None
-    if vel.shape == (2,):
-        vel = np.broadcast_to(vel, (n, 2))
-    if vel.shape != (n, 2):
-        raise ValueError(f"velocity must have shape (2,) or ({n}, 2), got shape {vel.shape}")
-    vel = check_finite("velocity", vel)
+    P, vel = _check_inputs(boxes, state_cov, velocity)
     fixed = time_invariant_parts(boxes.cov, P)
     out = []
     for dt in times:
