@@ -42,7 +42,8 @@ def fit_calibration(cfg: SimConfig, frames: int = 80) -> Calibrator:
     if cfg.perception != "noise":
         raise ValueError(f"hull 'calibrated' is fitted for perception 'noise' only here, "
                          f"got perception {cfg.perception!r}")
-    return _fit(cfg.env, cfg.noise, float(cfg.planner.p), int(frames))
+    return _fit(cfg.env, cfg.noise, float(cfg.planner.p), int(frames),
+                bool(cfg.calibration_per_axis))
 
 
 def detection_calibrator(cfg: SimConfig) -> Calibrator | None:
@@ -65,7 +66,8 @@ def calibrated(calibrator: Calibrator | None, dets: UncertainBoxes) -> Uncertain
 
 
 @lru_cache(maxsize=16)
-def _fit(env: EnvConfig, noise: NoiseConfig, p: float, frames: int) -> Calibrator:
+def _fit(env: EnvConfig, noise: NoiseConfig, p: float, frames: int,
+         per_axis: bool = False) -> Calibrator:
     perception = NoisePerception(noise)
     boxes, corners = [], []
     adapter = HighwayAdapter(env, ego="idm")
@@ -87,4 +89,4 @@ def _fit(env: EnvConfig, noise: NoiseConfig, p: float, frames: int) -> Calibrato
             scene = adapter.step(None)
     adapter.close()
     return Calibrator.fit(UncertainBoxes.concatenate(boxes), np.array(corners),
-                          p_levels=(p,), distance_bins=DISTANCE_BINS)
+                          p_levels=(p,), distance_bins=DISTANCE_BINS, per_axis=per_axis)

@@ -163,6 +163,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    "calibration drives, on each setting's scene (e.g. cruise: calibrated "
                    "on nominal traffic, the hazards met only in the episodes; default: "
                    "each setting's own scenario)")
+    p.add_argument("--calibrate-per-axis", action="store_true",
+                   help="the calibrated hull's calibrations fit one position variance "
+                   "scale along the road and one across it (default: one for both)")
     p.add_argument("--risk-top-k", type=int, default=3,
                    help="safe candidates scored with risk_bound (0: none, 1: report only, "
                    "default 3)")
@@ -219,7 +222,8 @@ def _base_config(args: argparse.Namespace, scenario: str = "cruise"):
     try:
         return replace(base, env=env, faults=faults, perception=args.perception,
                        planner=planner, detector=detector, scenario=scenario, tracker=tracker,
-                       calibration_scenario=args.calibration_scenario)
+                       calibration_scenario=args.calibration_scenario,
+                       calibration_per_axis=args.calibrate_per_axis)
     except ValueError as exc:
         raise CommandError(str(exc)) from None
 

@@ -548,6 +548,11 @@ class SimConfig:
         own scenario, hazards included; a name, that scenario's script on the setting's
         scene, e.g. ``cruise`` to calibrate on nominal traffic and meet the scripted
         hazards only in the episodes, as a fleet calibrated on everyday logs would.
+    calibration_per_axis : the ``calibrated`` hull's calibrations (the horizon
+        calibration and, with ``tracker.calibrate_detections``, the detections') fit one
+        position variance scale per road axis, along and across, instead of one for
+        both (:meth:`uncertain_objects.Calibrator.fit`, ``per_axis``): a forecast errs
+        more along the road than across it.
     """
 
     env: EnvConfig = field(default_factory=EnvConfig)
@@ -562,6 +567,7 @@ class SimConfig:
     scenario: str = "cruise"
     latency_s: float = 0.0
     calibration_scenario: str | None = None
+    calibration_per_axis: bool = False
 
     def __post_init__(self) -> None:
         _choice("perception", self.perception, PERCEPTION_MODES)

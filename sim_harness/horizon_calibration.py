@@ -199,7 +199,8 @@ def _fit(cfg: SimConfig, episodes: int) -> HorizonCalibrator:
             raise ValueError(f"no forecast pairs at {pairs.times[j]:g} s: the held-out "
                              f"episodes confirmed no track; drive more of them")
         cals.append(Calibrator.fit(bx, truth, p_levels=(float(levels[j]),),
-                                   distance_bins=DISTANCE_BINS))
+                                   distance_bins=DISTANCE_BINS,
+                                   per_axis=cfg.calibration_per_axis))
         counts.append(len(bx))
     return HorizonCalibrator(tuple(float(t) for t in pairs.times), tuple(cals), tuple(counts))
 

@@ -12,7 +12,8 @@ both at run time. "Calibrated hull" always means both steps.
    parameters under each detection's Gaussian (:func:`fit_variance_scales`); for the
    heading, of the true *angle* under the projected normal that the (sin 2phi,
    cos 2phi) Gaussian implies, since a true heading is a point on the unit circle
-   and carries no radial information.
+   and carries no radial information. With ``per_axis`` the position gets one scale
+   per axis (x, y) instead, for errors that differ by axis.
    :func:`scale_covariances` applies them to the full 6x6 covariance, cross-group
    blocks scaled by ``sqrt(s_i s_j)`` (``D C D`` with ``D`` diagonal, so the matrix
    stays positive semi-definite).
@@ -62,17 +63,19 @@ from uncertain_objects.conformal import conformal_level, min_calibration_size
 from uncertain_objects.coverage import coverage_level
 from uncertain_objects.hull import Hull, Hulls, confidence_hulls
 from uncertain_objects.variance_scales import (
+    AXIS_GROUPS,
     GROUPS,
     SCALE_BOUNDS,
     ScaleFit,
+    expand_scales,
     fit_variance_scales,
     scale_covariances,
     true_parameters,
 )
 
 FORMAT_NAME = "uncertain_objects.Calibrator"
-FORMAT_VERSION = 2  # 2 added distance bins
-READABLE_VERSIONS = (1, 2)
+FORMAT_VERSION = 3  # 2 added distance bins, 3 per-axis position scales
+READABLE_VERSIONS = (1, 2, 3)
 DEFAULT_P_LEVELS = (0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99)
 DEFAULT_MIN_SAMPLES = 50
 
@@ -81,6 +84,7 @@ MIN_LEVEL = 1e-12
 
 
 __all__ = [
+    "AXIS_GROUPS",
     "DEFAULT_P_LEVELS",
     "GROUPS",
     "SCALE_BOUNDS",
@@ -106,7 +110,7 @@ class ClassCalibration:
     ----------
     label : str, the class ("*" for the pooled fit).
     n : int, matched detections it was fitted on.
-    scales, scale_se, n_used : as in :class:`ScaleFit`.
+    scales, scale_se, n_used : as in :class:`ScaleFit` (3 groups, or 4 per axis).
     scores : tuple of n float, sorted conformal scores of the scaled boxes.
     bin_scores : per distance bin of the calibrator, the sorted scores of the boxes in
         that bin, or None where the bin held too few (it then uses ``scores``); empty
@@ -115,9 +119,9 @@ class ClassCalibration:
 
     label: str
     n: int
-    scales: tuple[float, float, float]
-    scale_se: tuple[float, float, float]
-    n_used: tuple[int, int, int]
+    scales: tuple[float, ...]
+    scale_se: tuple[float, ...]
+    n_used: tuple[int, ...]
     scores: tuple[float, ...]
     bin_scores: tuple[tuple[float, ...] | None, ...] = ()
 
@@ -140,8 +144,8 @@ def _as_boxes(boxes) -> UncertainBoxes:
 
 
 def _fit_one(label: str, boxes: UncertainBoxes, truth: np.ndarray, corners: np.ndarray,
-             bins: np.ndarray, need: int) -> ClassCalibration:
-    fit = fit_variance_scales(boxes.mean, boxes.cov, truth)
+             bins: np.ndarray, need: int, per_axis: bool = False) -> ClassCalibration:
+    fit = fit_variance_scales(boxes.mean, boxes.cov, truth, per_axis)
     scaled = UncertainBoxes(boxes.mean, cov=scale_covariances(boxes.cov, fit.scales),
                             labels=boxes.labels, scores=boxes.scores)
     scores = np.asarray(coverage_level(scaled, corners), dtype=np.float64)
@@ -228,7 +232,7 @@ class Calibrator:
     def fit(cls, boxes, true_corners, labels: Sequence[str] | None = None,
             p_levels: Sequence[float] = DEFAULT_P_LEVELS,
             min_samples: int = DEFAULT_MIN_SAMPLES,
-            distance_bins: Sequence[float] = ()) -> Calibrator:
+            distance_bins: Sequence[float] = (), per_axis: bool = False) -> Calibrator:
         """Fit both steps on held-out matched detections.
 
         Parameters
@@ -245,6 +249,8 @@ class Calibrator:
         min_samples : int, classes with fewer matched detections fall back too.
         distance_bins : inner bin edges [m] of the box centres' distance from the
             sensor, e.g. ``(20, 40)``; empty (default) for one level per class.
+        per_axis : one variance scale for x and one for y instead of one for the
+            position (:data:`AXIS_GROUPS`; :func:`fit_variance_scales`).
 
         Returns
         -------
@@ -279,7 +285,7 @@ class Calibrator:
                              f"need n >= {min_calibration_size(levels[-1])}")
 
         edges = np.asarray(bins)
-        pooled = _fit_one(POOLED, bx, params, corners, edges, need)
+        pooled = _fit_one(POOLED, bx, params, corners, edges, need, bool(per_axis))
         own, fallback = [], []
         names = sorted(set(labels))
         for name in names:
@@ -288,7 +294,8 @@ class Calibrator:
                 own.append(ClassCalibration(name, pooled.n, pooled.scales, pooled.scale_se,
                                             pooled.n_used, pooled.scores, pooled.bin_scores))
             elif idx.size >= need:
-                own.append(_fit_one(name, bx[idx], params[idx], corners[idx], edges, need))
+                own.append(_fit_one(name, bx[idx], params[idx], corners[idx], edges, need,
+                                    bool(per_axis)))
             else:
                 fallback.append((name, int(idx.size),
                                  f"n={idx.size} < {need} (min_samples={min_samples}, "
@@ -304,9 +311,15 @@ class Calibrator:
                 return c
         return self.pooled
 
-    def scales(self, label: str) -> tuple[float, float, float]:
-        """Variance scales (position, extent, heading) used for ``label``."""
+    def scales(self, label: str) -> tuple[float, ...]:
+        """Variance scales used for ``label``, one per group of :attr:`groups`."""
         return self.for_label(label).scales
+
+    @property
+    def groups(self) -> tuple[str, ...]:
+        """The scales' groups: :data:`GROUPS`, or :data:`AXIS_GROUPS` when fitted per
+        axis."""
+        return AXIS_GROUPS if len(self.pooled.scales) == len(AXIS_GROUPS) else GROUPS
 
     def level(self, p: float, label: str = "Car", distance: float | None = None) -> float:
         """Calibrated joint-hull level for nominal p and class ``label``.
@@ -363,7 +376,7 @@ class Calibrator:
         labels and scores unchanged.
         """
         if isinstance(boxes, UncertainBox):
-            s = np.repeat(self.scales(boxes.label), 2)
+            s = expand_scales(self.scales(boxes.label))
             return UncertainBox(
                 boxes.mean, cov=scale_covariances(boxes.cov, self.scales(boxes.label)),
                 label=boxes.label, score=boxes.score, class_probs=boxes.class_probs,
@@ -372,8 +385,8 @@ class Calibrator:
                 var_aleatoric=None if boxes.var_aleatoric is None else boxes.var_aleatoric * s)
         boxes = _as_boxes(boxes)
         sc = np.array([self.scales(lab) for lab in boxes.labels], dtype=np.float64)
-        sc = sc.reshape(len(boxes), 3)
-        s6 = np.repeat(sc, 2, axis=1)
+        sc = sc.reshape(len(boxes), len(self.groups))
+        s6 = expand_scales(sc)
         return boxes.replace_arrays(
             cov=scale_covariances(boxes.cov, sc),
             var_epistemic=None if boxes.var_epistemic is None else boxes.var_epistemic * s6,
@@ -416,9 +429,9 @@ class Calibrator:
                 except ValueError:
                     levels[str(p)] = None
             e = {"n": c.n, "source": source,
-                 "scales": dict(zip(GROUPS, c.scales)),
-                 "scale_se": dict(zip(GROUPS, c.scale_se)),
-                 "n_used": dict(zip(GROUPS, c.n_used)),
+                 "scales": dict(zip(self.groups, c.scales)),
+                 "scale_se": dict(zip(self.groups, c.scale_se)),
+                 "n_used": dict(zip(self.groups, c.n_used)),
                  "levels": levels}
             if self.distance_bins:
                 edges = (0.0, *self.distance_bins, math.inf)
@@ -463,8 +476,9 @@ class Calibrator:
 
     @classmethod
     def from_json(cls, text: str) -> Calibrator:
-        """Parse :meth:`to_json` output (format versions 1 and 2; version 1 has no
-        distance bins); refuses other formats and unknown versions."""
+        """Parse :meth:`to_json` output (format versions 1 to 3; version 1 has no
+        distance bins, versions before 3 no per-axis scales); refuses other formats and
+        unknown versions."""
         try:
             d = json.loads(text)
         except json.JSONDecodeError as e:
@@ -509,21 +523,22 @@ class Calibrator:
 
 def check_loaded_calibration(cal: Calibrator) -> Calibrator:
     """Refuse a read calibration that no fit could have produced: per class (and
-    pooled) three variance scales, each finite and > 0, three standard errors and
-    counts, n >= 0, finite sorted scores, one score list (or null) per distance bin;
-    ``p_levels`` in (0, 1); ``min_samples`` >= 1. Returns ``cal``; ValueError naming
-    the class and field otherwise."""
+    pooled) three variance scales (four per axis, the same count in every class), each
+    finite and > 0, as many standard errors and counts, n >= 0, finite sorted scores,
+    one score list (or null) per distance bin; ``p_levels`` in (0, 1); ``min_samples``
+    >= 1. Returns ``cal``; ValueError naming the class and field otherwise."""
     _check_p_levels(cal.p_levels)
     if cal.min_samples < 1:
         raise ValueError(f"min_samples must be >= 1, got {cal.min_samples}")
+    groups = AXIS_GROUPS if len(cal.pooled.scales) == len(AXIS_GROUPS) else GROUPS
     for c in (cal.pooled, *cal.classes):
         where = f"class {c.label!r}"
-        if len(c.scales) != len(GROUPS) or not all(math.isfinite(v) and v > 0
+        if len(c.scales) != len(groups) or not all(math.isfinite(v) and v > 0
                                                    for v in c.scales):
-            raise ValueError(f"{where}: scales must be {len(GROUPS)} finite numbers > 0 "
-                             f"({', '.join(GROUPS)}), got {list(c.scales)}")
-        if len(c.scale_se) != len(GROUPS) or len(c.n_used) != len(GROUPS):
-            raise ValueError(f"{where}: scale_se and n_used must hold {len(GROUPS)} values "
+            raise ValueError(f"{where}: scales must be {len(groups)} finite numbers > 0 "
+                             f"({', '.join(groups)}), got {list(c.scales)}")
+        if len(c.scale_se) != len(groups) or len(c.n_used) != len(groups):
+            raise ValueError(f"{where}: scale_se and n_used must hold {len(groups)} values "
                              f"each, got {list(c.scale_se)} and {list(c.n_used)}")
         if c.n < 0:
             raise ValueError(f"{where}: n must be >= 0, got {c.n}")

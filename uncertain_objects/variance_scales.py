@@ -25,14 +25,16 @@ from uncertain_objects.boxes import box_corners
 
 GROUPS = ("position", "extent", "heading")
 """Parameter groups, each with one variance scale: [x, y], [log l, log w], [sin, cos]."""
+AXIS_GROUPS = ("x", "y", "extent", "heading")
+"""The groups with the position scale split per axis (``per_axis=True``)."""
 SCALE_BOUNDS = (1e-6, 1e6)
 """Fitted scales are clipped to this range (degenerate data, e.g. exact predictions)."""
 
 _GROUP_SLICES = (slice(0, 2), slice(2, 4), slice(4, 6))
 _RANK_TOL = 1e-9  # eigenvalues below this times the group's largest count as zero
 
-__all__ = ["GROUPS", "SCALE_BOUNDS", "ScaleFit", "fit_variance_scales", "scale_covariances",
-           "true_parameters"]
+__all__ = ["AXIS_GROUPS", "GROUPS", "SCALE_BOUNDS", "ScaleFit", "expand_scales",
+           "fit_variance_scales", "scale_covariances", "true_parameters"]
 
 
 def _params_from_corners(corners: np.ndarray) -> np.ndarray:
@@ -130,16 +132,17 @@ class ScaleFit:
 
     Attributes
     ----------
-    scales : tuple of 3 float, one per group in :data:`GROUPS` (multiply the covariance).
-    scale_se : tuple of 3 float, standard errors of the scales (observed information,
-        delta method); inf where a group had no information.
-    n_used : tuple of 3 int, objects that informed each group (a zero-variance group
-        carries none; see :func:`fit_variance_scales`).
+    scales : tuple of 3 float, one per group in :data:`GROUPS` (multiply the covariance),
+        or 4, one per group in :data:`AXIS_GROUPS` (``per_axis``).
+    scale_se : standard errors of the scales (observed information, delta method); inf
+        where a group had no information.
+    n_used : objects that informed each group (a zero-variance group carries none; see
+        :func:`fit_variance_scales`).
     """
 
-    scales: tuple[float, float, float]
-    scale_se: tuple[float, float, float]
-    n_used: tuple[int, int, int]
+    scales: tuple[float, ...]
+    scale_se: tuple[float, ...]
+    n_used: tuple[int, ...]
 
 
 def _log_g(D: np.ndarray) -> np.ndarray:
@@ -228,7 +231,7 @@ def _heading_scale(mean, S, unit) -> tuple[float, float, int]:
     return s, s * se_tau, n_used
 
 
-def fit_variance_scales(mean, cov, truth) -> ScaleFit:
+def fit_variance_scales(mean, cov, truth, per_axis: bool = False) -> ScaleFit:
     """Maximum-likelihood variance scale per parameter group.
 
     Parameters
@@ -237,6 +240,9 @@ def fit_variance_scales(mean, cov, truth) -> ScaleFit:
     cov : array_like (K, 6, 6), their covariances (as reported by the detector).
     truth : array_like (K, 4, 2) true corners [m] or (K, 6) true parameters, matched
         row by row (see :func:`true_parameters`).
+    per_axis : one scale for x and one for y instead of one for the position
+        (:data:`AXIS_GROUPS`): for errors that differ by axis, as a forecast's along and
+        across the road do.
 
     Returns
     -------
@@ -254,8 +260,12 @@ def fit_variance_scales(mean, cov, truth) -> ScaleFit:
     ``d_k = 0`` and drops out. Heading: the true angle under the projected normal of
     the (sin 2phi, cos 2phi) Gaussian, maximised numerically (see ``_heading_terms``).
     The truth is written in the representation (l, w, phi) or (w, l, phi + pi/2) that
-    is nearer the detection. Scales are clipped to :data:`SCALE_BOUNDS`; a group with no
-    information gets scale 1 and an infinite standard error.
+    is nearer the detection. Per axis: each axis's scale from its marginal, ``s_x =
+    mean(r_x^2 / S_xx)`` over the objects with ``S_xx > 0`` (``se = s sqrt(2 / n)``); under
+    ``D S D`` with ``D = diag(sqrt(s_x), sqrt(s_y))`` the marginal of x is ``N(0, s_x
+    S_xx)`` whatever the correlation, so each is the maximum-likelihood scale of its own
+    axis. Scales are clipped to :data:`SCALE_BOUNDS`; a group with no information gets
+    scale 1 and an infinite standard error.
 
     Examples
     --------
@@ -280,7 +290,20 @@ def fit_variance_scales(mean, cov, truth) -> ScaleFit:
         raise ValueError("fit needs at least one matched detection, got 0")
     params = _align_truth(mean, cov, params)
     scales, ses, used = [], [], []
-    for g in _GROUP_SLICES[:2]:
+    groups = _GROUP_SLICES[:2]
+    if per_axis:
+        groups = _GROUP_SLICES[1:2]
+        for a in (0, 1):
+            var = cov[:, a, a]
+            ok = var > 0
+            n = int(ok.sum())
+            if n == 0:
+                scales.append(1.0), ses.append(math.inf), used.append(0)
+                continue
+            r = params[ok, a] - mean[ok, a]
+            s = float(np.clip(np.mean(r * r / var[ok]), *SCALE_BOUNDS))
+            scales.append(s), ses.append(s * math.sqrt(2.0 / n)), used.append(n)
+    for g in groups:
         q, d = _pinv_quadratic(cov[:, g, g], params[:, g] - mean[:, g])
         dsum = int(d.sum())
         if dsum == 0:
@@ -293,13 +316,30 @@ def fit_variance_scales(mean, cov, truth) -> ScaleFit:
     return ScaleFit(tuple(scales), tuple(ses), tuple(used))
 
 
+def expand_scales(scales) -> np.ndarray:
+    """Per-parameter factors (..., 6) of group scales (..., 3) (:data:`GROUPS`) or
+    (..., 4) (:data:`AXIS_GROUPS`).
+
+    >>> expand_scales([2.0, 3.0, 4.0]).tolist(), expand_scales([1.0, 2.0, 3.0, 4.0]).tolist()
+    ([2.0, 2.0, 3.0, 3.0, 4.0, 4.0], [1.0, 2.0, 3.0, 3.0, 4.0, 4.0])
+    """
+    s = np.asarray(scales, dtype=np.float64)
+    if s.shape[-1:] == (3,):
+        return np.repeat(s, 2, axis=-1)
+    if s.shape[-1:] == (4,):
+        return np.concatenate([s[..., :2], np.repeat(s[..., 2:], 2, axis=-1)], axis=-1)
+    raise ValueError(f"scales must have last dimension 3 ({', '.join(GROUPS)}) or 4 "
+                     f"({', '.join(AXIS_GROUPS)}), got shape {s.shape}")
+
+
 def scale_covariances(cov, scales) -> np.ndarray:
     """Covariances with each group scaled: ``cov_ij * sqrt(s_g(i) s_g(j))``.
 
     Parameters
     ----------
     cov : array_like (N, 6, 6) or (6, 6).
-    scales : array_like (3,) or (N, 3), one positive factor per group of :data:`GROUPS`.
+    scales : array_like (3,) or (N, 3), one positive factor per group of :data:`GROUPS`;
+        or (4,) or (N, 4), per group of :data:`AXIS_GROUPS`.
 
     Returns
     -------
@@ -308,7 +348,7 @@ def scale_covariances(cov, scales) -> np.ndarray:
     """
     cov = np.asarray(cov, dtype=np.float64)
     s = check_finite("scales", np.asarray(scales, dtype=np.float64))
-    if s.shape[-1:] != (3,) or (s <= 0).any():
-        raise ValueError(f"scales must be positive with last dimension 3, got {s!r}")
-    d = np.sqrt(np.repeat(s, 2, axis=-1))
+    if s.shape[-1:] not in ((3,), (4,)) or (s <= 0).any():
+        raise ValueError(f"scales must be positive with last dimension 3 or 4, got {s!r}")
+    d = np.sqrt(expand_scales(s))
     return cov * d[..., :, None] * d[..., None, :]
