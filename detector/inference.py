@@ -478,14 +478,15 @@ def run_inference(model: TwoStageDetector, grid: torch.Tensor, geo: GridGeometry
     dropout. Returns :class:`Detections` in the grid's sensor frame.
     """
     st = settings or InferenceSettings()
+    width = grid.shape[-1] * geo.cell
+    if st.flip_classes and abs(2.0 * geo.y0 + width) > 1e-6 * max(width, 1.0):
+        raise ValueError(f"flip_classes needs a grid symmetric about y = 0, got y from "
+                         f"{geo.y0:g} to {geo.y0 + width:g} m (the mirror augmentation off: "
+                         f"load_detector(..., flip_tta=()) or --flip-tta none)")
     det = _run_inference(model, grid, geo, T, mode, st)
     if st.flip_classes:
         from detector.flip_tta import fuse_mirrored, mirror_detections
 
-        width = grid.shape[-1] * geo.cell
-        if abs(2.0 * geo.y0 + width) > 1e-6 * max(width, 1.0):
-            raise ValueError(f"flip_classes needs a grid symmetric about y = 0, got y from "
-                             f"{geo.y0:g} to {geo.y0 + width:g} m")
         look = (1, MCMode.DETERMINISTIC) if st.flip_single_pass else (T, mode)
         flipped = mirror_detections(_run_inference(model, grid.flip(-1), geo, *look, st))
         det = fuse_mirrored(det, flipped, st.flip_classes, st.flip_iou, st.score_threshold,

@@ -88,3 +88,21 @@ def test_report_table_names_the_mirror_augmentation():
     assert "batched_head + mirror (Pedestrian; same scheme)" in row(flip_classes=["Pedestrian"])
     assert "mirror (Pedestrian, Cyclist; one pass)" in row(
         flip_classes=["Pedestrian", "Cyclist"], flip_single_pass=True)
+
+
+def test_mirrored_look_on_an_asymmetric_grid_says_how_to_turn_it_off():
+    from dataclasses import replace
+
+    import numpy as np
+
+    from detector import load_detector
+
+    det = load_detector(device="cpu")
+    spec = replace(det.spec, y_range=(-20.48, 30.72))  # 51.2 m wide, not about y = 0
+    pts = np.array([[10.0, 1.0, -1.0, 0.3]] * 8, dtype=np.float32)
+    with pytest.raises(ValueError, match=r"symmetric.*flip_tta=\(\)"):
+        det.detect(pts, T=1, spec=spec)
+    from uncertain_objects import UncertainBoxes
+
+    off = load_detector(device="cpu", flip_tta=())  # the same grid without the mirror: runs
+    assert isinstance(off.detect(pts, T=1, spec=spec), UncertainBoxes)
