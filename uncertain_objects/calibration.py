@@ -530,7 +530,7 @@ def check_loaded_calibration(cal: Calibrator) -> Calibrator:
     _check_p_levels(cal.p_levels)
     if cal.min_samples < 1:
         raise ValueError(f"min_samples must be >= 1, got {cal.min_samples}")
-    groups = AXIS_GROUPS if len(cal.pooled.scales) == len(AXIS_GROUPS) else GROUPS
+    groups = cal.groups
     for c in (cal.pooled, *cal.classes):
         where = f"class {c.label!r}"
         if len(c.scales) != len(groups) or not all(math.isfinite(v) and v > 0

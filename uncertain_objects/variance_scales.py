@@ -290,9 +290,7 @@ def fit_variance_scales(mean, cov, truth, per_axis: bool = False) -> ScaleFit:
         raise ValueError("fit needs at least one matched detection, got 0")
     params = _align_truth(mean, cov, params)
     scales, ses, used = [], [], []
-    groups = _GROUP_SLICES[:2]
     if per_axis:
-        groups = _GROUP_SLICES[1:2]
         for a in (0, 1):
             var = cov[:, a, a]
             ok = var > 0
@@ -303,7 +301,7 @@ def fit_variance_scales(mean, cov, truth, per_axis: bool = False) -> ScaleFit:
             r = params[ok, a] - mean[ok, a]
             s = float(np.clip(np.mean(r * r / var[ok]), *SCALE_BOUNDS))
             scales.append(s), ses.append(s * math.sqrt(2.0 / n)), used.append(n)
-    for g in groups:
+    for g in _GROUP_SLICES[1 if per_axis else 0:2]:  # position (unless per axis), extent
         q, d = _pinv_quadratic(cov[:, g, g], params[:, g] - mean[:, g])
         dsum = int(d.sum())
         if dsum == 0:
