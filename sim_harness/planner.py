@@ -41,7 +41,7 @@ from uncertain_objects import (
     risk_bounds,
 )
 from uncertain_objects.boxes import box_corners
-from uncertain_objects.polygons import convex_hulls
+from uncertain_objects.polygons import Rings, convex_hulls
 
 LANE_CHANGE_COST = 3.0  # [m] of progress a lane change must buy
 #: [m] of progress per second a lattice lane change is slower than the fastest pace: the
@@ -176,8 +176,18 @@ class Planner:
         return self.cfg.check_dt * np.arange(self.J + 1)
 
     # -- geometry ---------------------------------------------------------------------
-    def ego_swept(self, ro: Rollout, length: float, width: float) -> list[list[np.ndarray]]:
-        """Per candidate, per check interval: hull of the ego footprints within it."""
+    def ego_swept(self, ro: Rollout, length: float, width: float,
+                  against: list[tuple[np.ndarray, np.ndarray]] | None = None) -> Rings:
+        """Per candidate, per check interval: hull of the ego footprints within it, as one
+        :class:`uncertain_objects.polygons.Rings` batch of C x J sets, candidate by
+        candidate.
+
+        ``against``: optionally, per check interval, the bounding boxes (lo, hi), each
+        (M_j, 2), of everything the sets will be checked against. A set whose bounding
+        box meets none of its interval's (touching counts as meeting) is handed on as
+        that box, a rectangle that meets none of those obstacles either, so every such
+        check has the answer the hull would give, at a fraction of the cost.
+        """
         c = ro.fine.shape[0]
         m = self.check_every * self.env.substeps
         f = ro.fine
@@ -193,9 +203,11 @@ class Planner:
         # interval j holds fine steps j m .. (j + 1) m: one gather for every candidate
         steps = np.arange(self.J)[:, None] * m + np.arange(m + 1)[None, :]  # (J, m + 1)
         sets = pts[:, steps].reshape(c * self.J, -1, 2)
-        verts, counts = convex_hulls(sets)
-        flat = [verts[k, :counts[k]] for k in range(len(counts))]
-        return [flat[i * self.J:(i + 1) * self.J] for i in range(c)]
+        if against is None:
+            return _swept_sets(sets)
+        lo, hi = sets.min(axis=1), sets.max(axis=1)
+        need = _meets_any(lo.reshape(c, self.J, 2), hi.reshape(c, self.J, 2), against)
+        return _swept_sets(sets, need.ravel(), lo, hi)
 
     def reach(self, v: np.ndarray) -> np.ndarray:
         """How far ahead of its front the checked footprint reaches [m], per fine step of
@@ -224,39 +236,47 @@ class Planner:
 
     def object_swept(self, hulls: list[Hulls]) -> list[Hulls]:
         """Per check interval j: each object's hulls at j and j + 1 together
-        (:meth:`uncertain_objects.Hulls.swept`)."""
-        return [hulls[j].swept(hulls[j + 1]) for j in range(self.J)]
+        (:meth:`uncertain_objects.Hulls.swept_over`: one hull computation for all)."""
+        return Hulls.swept_over(hulls[:self.J + 1])
 
-    def truth_swept(self, corners: np.ndarray) -> list[list[np.ndarray]]:
+    def truth_swept(self, corners: np.ndarray) -> list[Rings]:
         """Per check interval j: each true footprint (J + 1, N, 4, 2) at j and j + 1
-        together, as vertex arrays."""
-        out = []
-        for j in range(self.J):
-            verts, counts = convex_hulls(np.concatenate([corners[j], corners[j + 1]], axis=1))
-            out.append([verts[k, :counts[k]] for k in range(len(counts))])
-        return out
+        together (one hull computation for every interval)."""
+        n = corners.shape[1]
+        flat = _swept_sets(np.concatenate([corners[:-1], corners[1:]], axis=2).reshape(
+            self.J * n, -1, 2))
+        return [flat[j * n:(j + 1) * n] for j in range(self.J)]
 
-    def blocked(self, ego: list[list[np.ndarray]], obstacles: list) -> np.ndarray:
+    def select(self, ego: Rings, rows) -> Rings:
+        """The swept sets of candidates ``rows`` from :meth:`ego_swept`'s batch."""
+        rows = np.atleast_1d(np.asarray(rows, dtype=np.int64))
+        return ego[(rows[:, None] * self.J + np.arange(self.J)[None, :]).ravel()]
+
+    def _n_candidates(self, ego) -> int:
+        return len(ego) // self.J if isinstance(ego, Rings) else len(ego)
+
+    def blocked(self, ego: Rings | list[list[np.ndarray]], obstacles: list) -> np.ndarray:
         """(C,) whether any swept ego polygon of a candidate meets a swept obstacle."""
         return self.conflicts(ego, obstacles).any(axis=1)
 
-    def conflicts(self, ego: list[list[np.ndarray]], obstacles: list) -> np.ndarray:
+    def conflicts(self, ego: Rings | list[list[np.ndarray]], obstacles: list) -> np.ndarray:
         """(C, J) whether a candidate's swept polygon meets a swept obstacle per interval:
-        one time-indexed :class:`uncertain_objects.CollisionChecker` for all steps."""
+        one time-indexed :class:`uncertain_objects.CollisionChecker` for all steps.
+        ``ego``: :meth:`ego_swept`'s batch, or per candidate a list of J polygons."""
         if len(ego) == 0 or sum(len(o) for o in obstacles) == 0:
-            return np.zeros((len(ego), len(obstacles)), dtype=bool)
-        checker = CollisionChecker([o if isinstance(o, Hulls) else list(o) for o in obstacles])
+            return np.zeros((self._n_candidates(ego), len(obstacles)), dtype=bool)
+        checker = CollisionChecker(_per_step(obstacles))
         return np.asarray(checker.query_trajectories(ego).by_step, dtype=bool)
 
-    def conflict_hits(self, ego: list[list[np.ndarray]], obstacles: list
+    def conflict_hits(self, ego: Rings | list[list[np.ndarray]], obstacles: list
                       ) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`conflicts` and, per candidate, interval and obstacle, whether they meet
         (C, J, M), M the obstacles per interval (the same tracks in each)."""
         n_obj = max((len(o) for o in obstacles), default=0)
-        per = np.zeros((len(ego), len(obstacles), n_obj), dtype=bool)
+        per = np.zeros((self._n_candidates(ego), len(obstacles), n_obj), dtype=bool)
         if len(ego) == 0 or n_obj == 0:
             return per.any(axis=2), per
-        checker = CollisionChecker([o if isinstance(o, Hulls) else list(o) for o in obstacles])
+        checker = CollisionChecker(_per_step(obstacles))
         res = checker.query_trajectories(ego)
         for c, hits in enumerate(res.hits):
             for j, m in hits:
@@ -319,7 +339,8 @@ class Planner:
             # 0.1 m of a 3 s lane change at 25 m/s, against 0.6 m fed the step's end.
             t = np.r_[0.0, lat.times]
             lead = self.dt * np.arange(self.K) + ControllerGains().tau_heading
-            yaw = np.stack([np.interp(lead, t, np.r_[ego[2], r]) for r in lat.poses[:, :, 2]])
+            yaw = _interp_rows(lead, t, np.column_stack([np.full(len(lat.poses), ego[2]),
+                                                         lat.poses[:, :, 2]]))
             pace = np.where(lat.kind == "change",
                             lat.duration - min(self.cfg.lane_change_durations), 0.0)
             return References(
@@ -436,7 +457,6 @@ class Planner:
         lane_idx, y_ref, v_ref, yaw_ref, pace = self.candidates(ego, lanes_y, predictions)
         ro = rollout(ego, y_ref, self.checked_profiles(v_ref), self.dt, self.env.substeps,
                      length=ego_length, yaw_ref=yaw_ref)
-        ego_polys = self.ego_swept(ro, ego_length, ego_width)
         # Objects within reach, judged on their mean boxes (hulls are built for them only,
         # except now and at the horizon's end, which the metrics score for every track).
         near = self._near(np.stack([b.corners() for b in predictions]), ro)
@@ -450,6 +470,18 @@ class Planner:
         if self.cfg.forward_only and near:
             steps = forward_only(steps)
         obstacles = self.object_swept(steps)
+        # The ego's swept sets are exact where they may meet a hull or, for the metrics,
+        # a true footprint; elsewhere their bounding boxes (the same check answers).
+        against = [_boxes_of(o) for o in obstacles]
+        if true_corners is not None and true_corners.shape[1]:
+            cmin, cmax = true_corners.min(axis=2), true_corners.max(axis=2)  # (J + 1, N, 2)
+            tlo, thi = np.minimum(cmin[:-1], cmin[1:]), np.maximum(cmax[:-1], cmax[1:])
+            hull_only = against
+            against = [(np.concatenate([a, tlo[j]]), np.concatenate([b, thi[j]]))
+                       for j, (a, b) in enumerate(hull_only)]
+        else:
+            hull_only = against
+        ego_polys = self.ego_swept(ro, ego_length, ego_width, against)
         mask = None
         if self.cfg.ignore_unavoidable_beside:
             raw, per = self.conflict_hits(ego_polys, obstacles)
@@ -465,7 +497,7 @@ class Planner:
                 tnear = self._near(true_corners, ro)
                 truth = self.truth_swept(true_corners[:, tnear])
                 sub = np.flatnonzero(blocked)
-                blocked_true[sub] = self.conflicts([ego_polys[i] for i in sub],
+                blocked_true[sub] = self.conflicts(self.select(ego_polys, sub),
                                                    truth)[:, :self.n_hard].any(axis=1)
         hulls_now, hulls_end = ends[0], ends[1]
         cur = int(np.argmin(np.abs(lanes_y - ego[1])))
@@ -526,7 +558,7 @@ class Planner:
             ro_s = rollout(ego, y_ref[best:best + 1], self.checked_profiles(v_s[None, :]),
                            self.dt, self.env.substeps, length=ego_length,
                            yaw_ref=_rows(yaw_ref, slice(best, best + 1)))
-            polys = self.ego_swept(ro_s, ego_length, ego_width)
+            polys = self.ego_swept(ro_s, ego_length, ego_width, hull_only)
             c_s = (self.conflicts(polys, obstacles) if mask is None
                    else _without(*self.conflict_hits(polys, obstacles), mask))
             if not c_s[0, :self.n_hard].any() and not self.stalls(ro_s.states[0],
@@ -710,6 +742,67 @@ def _without(raw: np.ndarray, per: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """Conflicts (C, J) of :meth:`Planner.conflict_hits` output without the (J, M)
     conflicts in ``mask`` (``raw`` as it is when there are no obstacles)."""
     return (per & ~mask[None]).any(axis=2) if per.shape[2] else raw
+
+
+def _swept_sets(sets: np.ndarray, need: np.ndarray | None = None, lo: np.ndarray | None = None,
+                hi: np.ndarray | None = None) -> Rings:
+    """Convex hulls of point sets (N, P, 2) as one ``Rings`` batch; with ``need`` (N,)
+    bool, only those sets' hulls, the others their bounding boxes ``lo``, ``hi`` (N, 2)
+    as counter-clockwise rectangles."""
+    if need is None or need.all():
+        return Rings(*convex_hulls(sets))
+    idx = np.flatnonzero(need)
+    rect = np.stack([lo, np.stack([hi[:, 0], lo[:, 1]], axis=1), hi,
+                     np.stack([lo[:, 0], hi[:, 1]], axis=1)], axis=1)  # (N, 4, 2) CCW
+    counts = np.full(len(sets), 4, dtype=np.int64)
+    if idx.size == 0:
+        return Rings(rect, counts)
+    verts, c = convex_hulls(sets[idx])
+    k = max(4, verts.shape[1])
+    out = np.concatenate([rect, np.repeat(rect[:, 3:], k - 4, axis=1)], axis=1)
+    out[idx, :verts.shape[1]] = verts
+    out[idx, verts.shape[1]:] = verts[:, -1:]
+    counts[idx] = c
+    return Rings(out, counts)
+
+
+def _meets_any(lo: np.ndarray, hi: np.ndarray, against: list[tuple[np.ndarray, np.ndarray]]
+               ) -> np.ndarray:
+    """(C, J) whether box (lo, hi) (C, J, 2) of candidate c in interval j meets (or
+    touches) any box of ``against[j]`` (lo, hi), each (M_j, 2)."""
+    out = np.zeros(lo.shape[:2], dtype=bool)
+    for j, (a, b) in enumerate(against):
+        if len(a):
+            out[:, j] = ((lo[:, j, None, :] <= b[None]) & (hi[:, j, None, :] >= a[None])
+                         ).all(axis=2).any(axis=1)
+    return out
+
+
+def _boxes_of(items) -> tuple[np.ndarray, np.ndarray]:
+    """Bounding boxes (lo, hi), each (M, 2), of a Hulls or Rings batch or a list of
+    polygons (``Hull`` objects or vertex arrays)."""
+    if isinstance(items, (Hulls, Rings)):
+        return items.vertices.min(axis=1), items.vertices.max(axis=1)
+    if len(items) == 0:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    verts = [np.asarray(getattr(v, "vertices", v), dtype=np.float64) for v in items]
+    return np.array([v.min(axis=0) for v in verts]), np.array([v.max(axis=0) for v in verts])
+
+
+def _per_step(obstacles: list) -> list:
+    """Obstacles per check interval as the CollisionChecker takes them: batches as they
+    are, anything else as a list."""
+    return [o if isinstance(o, (Hulls, Rings)) else list(o) for o in obstacles]
+
+
+def _interp_rows(x: np.ndarray, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
+    """``np.interp(x, xp, row)`` for every row of ``fp`` (R, len(xp)) at once, by numpy's
+    own formula (the same numbers): ``xp`` increasing, ends held beyond them."""
+    j = np.clip(np.searchsorted(xp, x, side="right") - 1, 0, len(xp) - 2)
+    slope = (fp[:, j + 1] - fp[:, j]) / (xp[j + 1] - xp[j])
+    out = slope * (x - xp[j]) + fp[:, j]
+    out = np.where(x >= xp[-1], fp[:, -1:], out)
+    return np.where(x < xp[0], fp[:, :1], out)
 
 
 def _rows(a: np.ndarray | None, idx) -> np.ndarray | None:

@@ -158,6 +158,32 @@ def test_swept_hulls_hold_both_hulls(hulls):
         assert sw[i].area == pytest.approx(both.convex_hull.area, rel=1e-9)
 
 
+def test_swept_over_is_swept_of_each_pair_in_one_call(hulls):
+    """Steps of the same objects with different vertex counts (joint hulls over
+    median boxes): the batched sweep gives each pair's swept polygons and levels."""
+    boxes = hulls.boxes
+    steps = [hulls, confidence_hulls(boxes.transform((3.0, 1.0, 0.2)), 0.9, method="median"),
+             confidence_hulls(boxes.transform((6.0, 1.5, 0.3)), 0.8)]
+    assert len({s.vertices.shape[1] for s in steps}) > 1
+    got = Hulls.swept_over(steps)
+    assert len(got) == 2
+    for j, sw in enumerate(got):
+        ref = steps[j].swept(steps[j + 1])
+        assert sw.method == "swept" and sw.p == steps[j].p and len(sw) == len(ref)
+        np.testing.assert_array_equal(sw.levels, ref.levels)
+        np.testing.assert_array_equal(sw.counts, ref.counts)
+        for i in range(len(sw)):
+            a = shapely.Polygon(sw.vertices[i, :sw.counts[i]])
+            b = shapely.Polygon(ref.vertices[i, :ref.counts[i]])
+            assert a.symmetric_difference(b).area <= 1e-12 * b.area
+        assert sw.contains(steps[j].vertices).all() and sw.contains(steps[j + 1].vertices).all()
+    assert Hulls.swept_over(steps[:1]) == []
+    empty = confidence_hulls(UncertainBoxes(np.zeros((0, 6))), 0.9)
+    assert [len(e) for e in Hulls.swept_over([empty, empty, empty])] == [0, 0]
+    with pytest.raises(ValueError, match="later must be Hulls"):
+        Hulls.swept_over([hulls, hulls[:1]])
+
+
 def test_empty_batches():
     empty = confidence_hulls(UncertainBoxes(np.zeros((0, 6))), 0.9)
     assert len(empty) == 0 and empty.area.shape == (0,) and empty.polygons().shape == (0,)

@@ -576,3 +576,107 @@ def test_fallback_brake_keeps_a_reserve_for_the_hard_stop():
     for bad in (2.0, 9.0):  # under the comfortable rate, over brake_max
         with pytest.raises(ValueError, match="fallback_brake"):
             PlannerConfig(brake_max=8.0, fallback_brake=bad)
+
+
+def test_swept_ego_batch_gives_the_conflicts_of_per_candidate_lists(planner):
+    """ego_swept's Rings batch (candidate by candidate) and its select() rows check as
+    the same polygons passed one list per candidate; truth_swept as per-interval hulls."""
+    from sim_harness.controller import rollout
+
+    ego = np.array([0.0, -4.0, 0.0, 25.0])
+    xy = np.array([[30.0, -4.0], [22.0, 0.0], [60.0, -8.0]])
+    preds = _predictions(planner, xy, np.array([[15.0, 0.0], [24.0, 0.0], [0.0, 0.0]]), std=0.5)
+    lane_idx, y_ref, v_ref, yaw_ref, _ = planner.candidates(ego, LANES, preds)
+    ro = rollout(ego, y_ref, v_ref, planner.dt, planner.env.substeps, length=5.0,
+                 yaw_ref=yaw_ref)
+    rings = planner.ego_swept(ro, 5.0, 2.0)
+    c = ro.states.shape[0]
+    assert len(rings) == c * planner.J
+    lists = [[rings.vertices[i * planner.J + j, :rings.counts[i * planner.J + j]]
+              for j in range(planner.J)] for i in range(c)]
+    steps = [planner.hulls(b) for b in preds]
+    obstacles = planner.object_swept(steps)
+    got, ref = planner.conflicts(rings, obstacles), planner.conflicts(lists, obstacles)
+    assert got.shape == (c, planner.J) and got.any() and not got.all()
+    np.testing.assert_array_equal(got, ref)
+    sub = np.flatnonzero(got.any(axis=1))[::2]
+    np.testing.assert_array_equal(planner.conflicts(planner.select(rings, sub), obstacles),
+                                  ref[sub])
+    hits, per = planner.conflict_hits(rings, obstacles)
+    np.testing.assert_array_equal(hits, ref)
+    assert per.shape == (c, planner.J, 3) and np.array_equal(per.any(axis=2), ref)
+    # the true footprints' swept sets: one batch per interval, each the hull of j and j + 1
+    from uncertain_objects.boxes import box_corners
+    t = planner.check_times
+    truth = box_corners((xy[:, 0][None] + 15.0 * t[:, None]),
+                        np.broadcast_to(xy[:, 1], (t.size, 3)), 0.0, 5.0, 2.0)
+    swept = planner.truth_swept(truth)
+    assert len(swept) == planner.J and all(len(s) == 3 for s in swept)
+    for j in (0, planner.J - 1):
+        for k in range(3):
+            want = shapely.MultiPoint(np.concatenate([truth[j, k], truth[j + 1, k]])).convex_hull
+            have = shapely.Polygon(swept[j].vertices[k, :swept[j].counts[k]])
+            assert have.symmetric_difference(want).area < 1e-9
+    np.testing.assert_array_equal(planner.conflicts(rings, swept),
+                                  planner.conflicts(lists, [[s.vertices[k, :s.counts[k]]
+                                                             for k in range(3)] for s in swept]))
+    empty = planner.conflicts(rings, [[] for _ in range(planner.J)])
+    assert empty.shape == (c, planner.J) and not empty.any()
+
+
+def test_swept_sets_far_from_every_obstacle_become_their_boxes_with_the_same_answers(planner):
+    """ego_swept(..., against=boxes) hulls only the sets whose bounding box meets an
+    obstacle's; the rest are their boxes, and every check answers as with hulls."""
+    from sim_harness.controller import rollout
+    from sim_harness.planner import _boxes_of
+
+    rng = np.random.default_rng(11)
+    ego = np.array([0.0, -4.0, 0.0, 25.0])
+    for trial in range(6):
+        n = int(rng.integers(1, 6))
+        xy = np.column_stack([rng.uniform(5, 90, n), rng.choice(LANES, n) + rng.normal(0, 0.5, n)])
+        vel = np.column_stack([rng.uniform(0, 30, n), rng.normal(0, 0.5, n)])
+        preds = _predictions(planner, xy, vel, std=float(rng.uniform(0.05, 1.0)))
+        lane_idx, y_ref, v_ref, yaw_ref, _ = planner.candidates(ego, LANES, preds)
+        ro = rollout(ego, y_ref, v_ref, planner.dt, planner.env.substeps, length=5.0,
+                     yaw_ref=yaw_ref)
+        obstacles = planner.object_swept([planner.hulls(b) for b in preds])
+        if trial == 0:  # an obstacle box touching one set's box exactly from the right
+            full = planner.ego_swept(ro, 5.0, 2.0)
+            lo, hi = full.vertices[5].min(axis=0), full.vertices[5].max(axis=0)
+            j = 5 % planner.J
+            touch = np.array([[hi[0], lo[1]], [hi[0] + 2, lo[1]], [hi[0] + 2, hi[1]],
+                              [hi[0], hi[1]]])
+            obstacles = [list(o) for o in obstacles]
+            obstacles[j].append(touch)
+        exact = planner.ego_swept(ro, 5.0, 2.0)
+        cheap = planner.ego_swept(ro, 5.0, 2.0, [_boxes_of(o) for o in obstacles])
+        assert len(cheap) == len(exact)
+        boxed = cheap.counts == 4
+        assert boxed.any()
+        np.testing.assert_array_equal(planner.conflicts(cheap, obstacles),
+                                      planner.conflicts(exact, obstacles))
+        if trial == 0:
+            assert planner.conflicts(exact, obstacles)[0, j]
+        # a boxed set holds its hull: the box's corners bound every hull vertex
+        k = np.flatnonzero(boxed & (exact.counts != 4))
+        if k.size:
+            i = int(k[0])
+            v = exact.vertices[i, :exact.counts[i]]
+            box = cheap.vertices[i, :4]
+            assert np.all(v >= box.min(axis=0) - 1e-12) and np.all(v <= box.max(axis=0) + 1e-12)
+    none = planner.ego_swept(ro, 5.0, 2.0, [(np.zeros((0, 2)), np.zeros((0, 2)))] * planner.J)
+    assert (none.counts == 4).all()
+
+
+def test_row_interpolation_is_numpys_to_the_bit():
+    from sim_harness.planner import _interp_rows
+
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        xp = np.unique(rng.uniform(0.0, 5.0, int(rng.integers(4, 30))))
+        fp = rng.normal(size=(7, xp.size))
+        x = rng.uniform(-1.0, 6.0, 40)
+        x[:3], x[3] = xp[:3], xp[-1]  # on the knots and at the last one
+        ref = np.stack([np.interp(x, xp, r) for r in fp])
+        np.testing.assert_array_equal(_interp_rows(x, xp, fp), ref)

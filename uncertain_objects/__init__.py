@@ -21,6 +21,7 @@ from uncertain_objects.coverage import coverage_level
 from uncertain_objects.hull import Hull, HullMethod, Hulls, confidence_hull, confidence_hulls
 from uncertain_objects.matching import DEFAULT_RADIUS, MatchResult, match_boxes, match_detections
 from uncertain_objects.metrics import entropy, multiplicative_std, total_variance
+from uncertain_objects.polygons import Rings
 from uncertain_objects.prediction import predict
 from uncertain_objects.probability import (
     CollisionProbability,
@@ -51,6 +52,7 @@ __all__ = [
     "Hull",
     "HullMethod",
     "Hulls",
+    "Rings",
     "TrajectoryCheck",
     "UncertainBox",
     "UncertainBoxes",

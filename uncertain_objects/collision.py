@@ -21,6 +21,10 @@ from uncertain_objects.geometry import (
     swept_polygon,
 )
 from uncertain_objects.hull import Hull, Hulls
+from uncertain_objects.polygons import Rings
+
+# Padded-ring batches, taken without per-polygon checks.
+_BATCHES = (Hulls, Rings)
 
 #: Narrowphase choices of CollisionChecker: exact separating axes in numpy over all
 #: candidate pairs at once, or one FCL GJK query per pair on convex prisms.
@@ -80,8 +84,11 @@ def _normalise(objs: Sequence | np.ndarray, name_of: Callable[[int], str]
     fast paths: a ``Hull``'s vertices are trusted (CCW convex by its contract), and
     vertex arrays of one size are checked all at once by
     :func:`~uncertain_objects.geometry.as_polygons`; only the rows that check leaves
-    undecided (repeated or collinear vertices, errors) go through ``as_polygon``.
+    undecided (repeated or collinear vertices, errors) go through ``as_polygon``. A
+    ``Hulls`` or ``Rings`` batch is taken as it is (padded CCW rings by contract).
     """
+    if isinstance(objs, _BATCHES):
+        return objs.vertices, objs.counts
     if isinstance(objs, np.ndarray):
         arr = objs.astype(np.float64, copy=False)
         polys, ok = as_polygons(arr)
@@ -258,13 +265,14 @@ class CollisionChecker:
 
     Candidate pairs come from a broadphase (FCL's dynamic AABB tree, or a vectorised
     box test for planning-step sizes) and are decided exactly; a planner checks all its
-    candidate trajectories in one query. A :class:`~uncertain_objects.Hulls` batch (or
-    one per time step) is taken as it is, its padded vertices trusted.
+    candidate trajectories in one query. A :class:`~uncertain_objects.Hulls` or
+    :class:`~uncertain_objects.polygons.Rings` batch (or one per time step) is taken as
+    it is, its padded vertices trusted.
 
     Parameters
     ----------
     hulls : Hulls, sequence of polygons, or sequence of sequences, or mapping
-        Either a :class:`~uncertain_objects.Hulls` batch or a flat sequence of convex
+        Either a ``Hulls`` or ``Rings`` batch or a flat sequence of convex
         polygons (``Hull``, shapely ``Polygon`` or (K, 2) vertices [m]) for one time
         step, or one such batch or sequence per time step
         (a list over T, or a mapping from step key to sequence; a mapping's steps are
@@ -320,8 +328,9 @@ class CollisionChecker:
         self.steps: tuple = tuple(steps)
         self.timed: bool = not (len(steps) == 1 and steps[0] is None)
         counts = [len(items) for items in per_step]
-        # Hulls batches are taken as they are: their padded vertices, no per-hull objects.
-        batched = all(isinstance(items, Hulls) for items in per_step)
+        # Hulls and Rings batches are taken as they are: their padded vertices, no
+        # per-hull objects.
+        batched = all(isinstance(items, _BATCHES) for items in per_step)
         flat = range(sum(counts)) if batched else [h for items in per_step for h in items]
         if len(flat) >= fa.MAX_CODES:
             raise ValueError(f"hulls holds {len(flat)} polygons, at most {fa.MAX_CODES - 1}")
@@ -363,12 +372,12 @@ class CollisionChecker:
                 keys = sorted(hulls)
             except TypeError:
                 raise ValueError(f"hulls keys must be sortable, got {list(hulls)!r}") from None
-            return keys, [hulls[k] if isinstance(hulls[k], Hulls) else list(hulls[k])
+            return keys, [hulls[k] if isinstance(hulls[k], _BATCHES) else list(hulls[k])
                           for k in keys]
-        if isinstance(hulls, Hulls):
+        if isinstance(hulls, _BATCHES):
             return [None], [hulls]
         if isinstance(hulls, (list, tuple)) and hulls and all(
-                isinstance(h, Hulls) for h in hulls):
+                isinstance(h, _BATCHES) for h in hulls):
             return list(range(len(hulls))), list(hulls)
         if isinstance(hulls, np.ndarray) and hulls.ndim == 3:
             return [None], [list(hulls)]
@@ -602,9 +611,12 @@ class CollisionChecker:
 
         Parameters
         ----------
-        ego_footprints : array_like, shape (n_traj, T, K, 2), or nested sequences
+        ego_footprints : array_like, shape (n_traj, T, K, 2), nested sequences, or Rings
             Ego footprint of each trajectory at each of the checker's T time steps, in
-            the order of :attr:`steps` [m].
+            the order of :attr:`steps` [m]. A :class:`~uncertain_objects.polygons.Rings`
+            (or :class:`~uncertain_objects.Hulls`) batch holds ``n_traj * T``
+            footprints, trajectory by trajectory, and is taken without checking each
+            polygon.
         swept : bool
             If True, the footprint checked at step t is the convex hull of the
             footprints at t and t + 1 (the area swept by a translation between them),
@@ -616,6 +628,17 @@ class CollisionChecker:
         TrajectoryCollisions
         """
         n_steps = len(self.steps)
+        if isinstance(ego_footprints, _BATCHES):
+            if len(ego_footprints) % n_steps:
+                raise ValueError(f"ego_footprints holds {len(ego_footprints)} footprints, not "
+                                 f"a multiple of the checker's {n_steps} steps")
+            n_traj = len(ego_footprints) // n_steps
+            if swept and n_steps > 1:
+                v, c = ego_footprints.vertices, ego_footprints.counts
+                rings = [v[k, :c[k]] for k in range(len(c))]
+                return self.query_trajectories(
+                    [rings[i * n_steps:(i + 1) * n_steps] for i in range(n_traj)], swept=True)
+            return self._trajectory_hits(ego_footprints, n_traj, n_steps)
         trajs = list(ego_footprints)
         for i, tr in enumerate(trajs):
             if len(tr) != n_steps:
@@ -633,6 +656,11 @@ class CollisionChecker:
             flat = ego_footprints.reshape(n_traj * n_steps, *ego_footprints.shape[2:])
         else:
             flat = [_vertices_of(p) for tr in trajs for p in tr]
+        return self._trajectory_hits(flat, n_traj, n_steps)
+
+    def _trajectory_hits(self, flat, n_traj: int, n_steps: int) -> TrajectoryCollisions:
+        """:meth:`query_trajectories` of ``n_traj * n_steps`` footprints ``flat``,
+        trajectory by trajectory."""
         layers = np.tile(np.arange(n_steps), n_traj)
         tracks = np.repeat(np.arange(n_traj), n_steps)
         slots, step, index = self._hits(

@@ -245,6 +245,25 @@ class Hulls(Sequence):
         return Hulls._trusted(verts, counts, self.p, "swept",
                               np.fmin(self.levels, later.levels), None)
 
+    @staticmethod
+    def swept_over(steps: Sequence[Hulls]) -> list[Hulls]:
+        """``[steps[j].swept(steps[j + 1]) for j in range(len(steps) - 1)]``, the swept
+        hulls of consecutive steps of the same objects, in one convex-hull computation
+        (the same polygons; each batch's ``p`` and levels as :meth:`swept` gives them)."""
+        if len(steps) < 2:
+            return []
+        n = len(steps[0])
+        if n == 0 or any(not isinstance(h, Hulls) or len(h) != n for h in steps):
+            return [steps[j].swept(steps[j + 1]) for j in range(len(steps) - 1)]
+        v, _ = Hulls.stack_padded(steps)
+        v = v.reshape(len(steps), n, v.shape[1], 2)
+        verts, counts = convex_hulls(
+            np.concatenate([v[:-1], v[1:]], axis=2).reshape((len(steps) - 1) * n, -1, 2))
+        return [Hulls._trusted(verts[j * n:(j + 1) * n], counts[j * n:(j + 1) * n],
+                               steps[j].p, "swept",
+                               np.fmin(steps[j].levels, steps[j + 1].levels), None)
+                for j in range(len(steps) - 1)]
+
     def clipped(self, normal, offsets) -> Hulls:
         """Hull i intersected with the half-plane ``normal . x >= offsets[i]``.
 

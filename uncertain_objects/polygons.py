@@ -17,6 +17,54 @@ DEGENERATE_HALF_SIDE = 1e-3
 FLAT_REL_TOL = 1e-9
 
 
+class Rings:
+    """A batch of convex polygons as padded counter-clockwise rings.
+
+    Parameters
+    ----------
+    vertices : (N, K, 2) [m]; polygon i is ``vertices[i, :counts[i]]``, counter-clockwise
+        and convex, the rows beyond ``counts[i]`` copies of its last vertex (what
+        :func:`convex_hulls` returns).
+    counts : (N,) int, vertex counts (>= 3).
+
+    The vertices are trusted (shapes and counts are checked, not each polygon):
+    :class:`~uncertain_objects.CollisionChecker` takes them as they are, the fast way
+    to hand it many footprints, such as a planner's swept ego sets. ``len`` is N;
+    indexing with an int array or a slice gives the sub-batch.
+
+    Examples
+    --------
+    >>> r = Rings(*convex_hulls(np.array([[[0, 0], [1, 0], [0, 1.0]]] * 3)))
+    >>> len(r), len(r[[0, 2]]), r.counts.tolist()
+    (3, 2, [3, 3, 3])
+    """
+
+    __slots__ = ("vertices", "counts")
+
+    def __init__(self, vertices: np.ndarray, counts: np.ndarray) -> None:
+        v = np.asarray(vertices, dtype=np.float64)
+        c = np.asarray(counts)
+        if v.ndim != 3 or v.shape[2] != 2:
+            raise ValueError(f"vertices must have shape (N, K, 2), got {v.shape}")
+        if c.shape != (v.shape[0],) or (len(c) and not np.issubdtype(c.dtype, np.integer)):
+            raise ValueError(f"counts must be {v.shape[0]} integers, got {counts!r}")
+        c = c.astype(np.int64, copy=False)
+        if len(c) and (c.min() < 3 or c.max() > v.shape[1]):
+            raise ValueError(f"counts must lie in [3, {v.shape[1]}], got {c.tolist()}")
+        self.vertices, self.counts = v, c
+
+    def __len__(self) -> int:
+        return int(self.counts.shape[0])
+
+    def __getitem__(self, rows) -> Rings:
+        if isinstance(rows, (int, np.integer)):
+            raise TypeError("index Rings with a slice or an index array (a sub-batch)")
+        return Rings(self.vertices[rows], self.counts[rows])
+
+    def __repr__(self) -> str:
+        return f"Rings(n={len(self)}, max_vertices={self.vertices.shape[1]})"
+
+
 def pad_rings(rings: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """Stack rings (K_i, 2) into (N, K, 2), each padded by repeating its last vertex,
     and their vertex counts (N,)."""
