@@ -44,17 +44,17 @@ def bicycle_step(state: np.ndarray, accel: np.ndarray, steer: np.ndarray, dt: fl
     accel : (...) acceleration [m/s^2]; steer : (...) front-wheel angle [rad].
     dt : step [s]. length : vehicle length [m] (wheelbase of the model).
     """
-    x, y, yaw, v = np.moveaxis(state, -1, 0)
+    return np.stack(_step(*np.moveaxis(state, -1, 0), accel, steer, dt, length), axis=-1)
+
+
+def _step(x, y, yaw, v, accel, steer, dt: float, length: float) -> tuple:
+    """:func:`bicycle_step` on the state's components (x, y, yaw, v)."""
     lo, hi = SPEED_RANGE
     a = np.where(v > hi, np.minimum(accel, hi - v), accel)
     a = np.where(v < lo, np.maximum(a, lo - v), a)
     beta = np.arctan(0.5 * np.tan(steer))
-    return np.stack([
-        x + v * np.cos(yaw + beta) * dt,
-        y + v * np.sin(yaw + beta) * dt,
-        yaw + v * np.sin(beta) / (length / 2) * dt,
-        v + a * dt,
-    ], axis=-1)
+    return (x + v * np.cos(yaw + beta) * dt, y + v * np.sin(yaw + beta) * dt,
+            yaw + v * np.sin(beta) / (length / 2) * dt, v + a * dt)
 
 
 def track_control(state: np.ndarray, y_ref: np.ndarray, v_next: np.ndarray, dt: float,
@@ -75,6 +75,12 @@ def track_control(state: np.ndarray, y_ref: np.ndarray, v_next: np.ndarray, dt: 
     accel [m/s^2], steer [rad], both clipped to highway-env's action ranges.
     """
     _, y, yaw, v = np.moveaxis(state, -1, 0)
+    return _control(y, yaw, v, y_ref, v_next, dt, gains, length, yaw_ref)
+
+
+def _control(y, yaw, v, y_ref, v_next, dt: float, gains: ControllerGains, length: float,
+             yaw_ref) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`track_control` on the state's components y, yaw, v."""
     accel = np.clip((v_next - v) / dt, *ACCEL_RANGE)
     vs = np.maximum(v, 1.0)
     heading_cmd = np.clip(yaw_ref - np.arctan(gains.k_lateral * (y - y_ref) / vs),
@@ -128,14 +134,15 @@ def rollout(state0: np.ndarray, y_ref: np.ndarray, v_ref: np.ndarray, dt: float,
     controls = np.empty((c, k, 2))
     states[:, 0] = fine[:, 0] = state
     h = dt / substeps
+    comp = tuple(state.T.copy())  # x, y, yaw, v: the steps work on the components
     for i in range(k):
-        a, s = track_control(state, y_ref[:, i], v_ref[:, i], dt, gains, length,
-                             yaw_ref[:, i])
+        a, s = _control(*comp[1:], y_ref[:, i], v_ref[:, i], dt, gains, length, yaw_ref[:, i])
         controls[:, i, 0], controls[:, i, 1] = a, s
         for j in range(substeps):
-            state = bicycle_step(state, a, s, h, length)
-            fine[:, i * substeps + j + 1] = state
-        states[:, i + 1] = state
+            comp = _step(*comp, a, s, h, length)
+            for d in range(4):
+                fine[:, i * substeps + j + 1, d] = comp[d]
+        states[:, i + 1] = fine[:, (i + 1) * substeps]
     return Rollout(states, fine, controls)
 
 

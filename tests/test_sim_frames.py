@@ -88,3 +88,25 @@ def test_bicycle_step_by_hand():
     beta = np.arctan(0.5 * np.tan(d))
     s = bicycle_step(np.array([0.0, 0.0, 0.0, 10.0]), 0.0, d, 0.1, length=5.0)
     np.testing.assert_allclose(s[:3], [np.cos(beta), np.sin(beta), 10 * np.sin(beta) / 2.5 * 0.1])
+
+
+def test_rollout_is_track_control_then_bicycle_steps_to_the_bit():
+    """The rollout's component loop against the state-array functions, step by step."""
+    from sim_harness.controller import track_control
+
+    rng = np.random.default_rng(4)
+    for substeps in (1, 3):
+        c, k = 7, 9
+        s0 = np.c_[rng.normal(0, 5, (c, 2)), rng.normal(0, 0.2, c), rng.uniform(-1, 35, c)]
+        y_ref, v_ref = rng.normal(0, 4, (c, k)), rng.uniform(0, 35, (c, k))
+        yaw_ref = rng.normal(0, 0.05, (c, k))
+        ro = rollout(s0, y_ref, v_ref, 0.2, substeps, length=4.5, yaw_ref=yaw_ref)
+        state = s0.copy()
+        for i in range(k):
+            a, s = track_control(state, y_ref[:, i], v_ref[:, i], 0.2, length=4.5,
+                                 yaw_ref=yaw_ref[:, i])
+            np.testing.assert_array_equal(ro.controls[:, i], np.stack([a, s], axis=1))
+            for j in range(substeps):
+                state = bicycle_step(state, a, s, 0.2 / substeps, 4.5)
+                np.testing.assert_array_equal(ro.fine[:, i * substeps + j + 1], state)
+            np.testing.assert_array_equal(ro.states[:, i + 1], state)
