@@ -41,7 +41,7 @@ from uncertain_objects import (
     risk_bounds,
 )
 from uncertain_objects.boxes import box_corners
-from uncertain_objects.polygons import Rings, convex_hulls
+from uncertain_objects.polygons import Rings, convex_hulls, point_bounds
 
 LANE_CHANGE_COST = 3.0  # [m] of progress a lane change must buy
 #: [m] of progress per second a lattice lane change is slower than the fastest pace: the
@@ -205,7 +205,7 @@ class Planner:
         sets = pts[:, steps].reshape(c * self.J, -1, 2)
         if against is None:
             return _swept_sets(sets)
-        lo, hi = sets.min(axis=1), sets.max(axis=1)
+        lo, hi = point_bounds(sets)
         need = _meets_any(lo.reshape(c, self.J, 2), hi.reshape(c, self.J, 2), against)
         return _swept_sets(sets, need.ravel(), lo, hi)
 
@@ -782,7 +782,7 @@ def _boxes_of(items) -> tuple[np.ndarray, np.ndarray]:
     """Bounding boxes (lo, hi), each (M, 2), of a Hulls or Rings batch or a list of
     polygons (``Hull`` objects or vertex arrays)."""
     if isinstance(items, (Hulls, Rings)):
-        return items.vertices.min(axis=1), items.vertices.max(axis=1)
+        return point_bounds(items.vertices)
     if len(items) == 0:
         return np.zeros((0, 2)), np.zeros((0, 2))
     verts = [np.asarray(getattr(v, "vertices", v), dtype=np.float64) for v in items]

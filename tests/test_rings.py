@@ -91,3 +91,15 @@ def test_rings_length_must_fill_the_steps():
         checker.query_trajectories(Rings(v, c))
     empty = checker.query_trajectories(Rings(np.zeros((0, 3, 2)), np.zeros(0, dtype=np.int64)))
     assert empty.by_step.shape == (0, 4)
+
+
+def test_point_bounds_are_the_min_and_max_of_each_set():
+    from uncertain_objects.polygons import point_bounds
+
+    pts = np.random.default_rng(9).normal(size=(50, 7, 2)) * [1e300, 1e-300]
+    lo, hi = point_bounds(pts)
+    np.testing.assert_array_equal(lo, pts.min(axis=1))
+    np.testing.assert_array_equal(hi, pts.max(axis=1))
+    for shape in ((0, 4, 2), (3, 0, 2)):
+        lo, hi = point_bounds(np.zeros(shape))
+        assert lo.shape == hi.shape == (shape[0], 2)

@@ -21,7 +21,7 @@ from uncertain_objects.geometry import (
     swept_polygon,
 )
 from uncertain_objects.hull import Hull, Hulls
-from uncertain_objects.polygons import Rings
+from uncertain_objects.polygons import Rings, point_bounds
 
 # Padded-ring batches, taken without per-polygon checks.
 _BATCHES = (Hulls, Rings)
@@ -60,20 +60,6 @@ def _pad(polys: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         out[i, : len(q)] = q
         out[i, len(q):] = q[-1]
     return out, sizes
-
-
-def _bounds(pad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Axis-aligned boxes (lo, hi), each (N, 2), of padded polygons (N, K, 2).
-
-    By ``reduceat`` over the flat vertex list: numpy reduces a middle axis of length K
-    with a last axis of length 2 several times slower.
-    """
-    n, k = pad.shape[:2]
-    if n == 0:
-        return np.zeros((0, 2)), np.zeros((0, 2))
-    flat = pad.reshape(n * k, 2)
-    starts = np.arange(0, n * k, k)
-    return np.minimum.reduceat(flat, starts, axis=0), np.maximum.reduceat(flat, starts, axis=0)
 
 
 def _normalise(objs: Sequence | np.ndarray, name_of: Callable[[int], str]
@@ -348,7 +334,7 @@ class CollisionChecker:
             self._hull_pad, self._hull_sizes = Hulls.stack_padded(per_step)
         else:
             self._hull_pad, self._hull_sizes = _normalise(flat, name_of)
-        self._lo, self._hi = _bounds(self._hull_pad)
+        self._lo, self._hi = point_bounds(self._hull_pad)
         # Hull code (flat index) per (step, index within the step), -1 where missing.
         self._table = np.full((len(counts), max(counts + [1])), -1, dtype=np.int64)
         self._table[self._step_of, self._index_of] = np.arange(len(flat))
@@ -414,7 +400,7 @@ class CollisionChecker:
         All steps at once on (steps, egos per step, hulls per step) tables when those
         are small enough (:data:`_AABB_TABLE`), else one step at a time.
         """
-        lo, hi = _bounds(vertices)
+        lo, hi = point_bounds(vertices)
         n_steps = len(self._counts)
         per_step = np.bincount(layers, minlength=n_steps)
         width = self._table.shape[1]
@@ -536,7 +522,7 @@ class CollisionChecker:
         else:
             if self._tree is None:
                 self._build_tree()
-            codes, slots = self._tree_pairs(*_bounds(ego_pad), layers, tracks)
+            codes, slots = self._tree_pairs(*point_bounds(ego_pad), layers, tracks)
         if self.narrowphase == "sat":
             hit = np.zeros(len(codes), dtype=bool)
             for b in range(0, len(codes), _SAT_BLOCK):

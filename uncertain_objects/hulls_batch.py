@@ -19,7 +19,7 @@ import numpy as np
 from uncertain_objects._validate import check_finite, check_probability
 from uncertain_objects.boxes import UncertainBoxes
 from uncertain_objects.hull_polygon import Hull, HullMethod
-from uncertain_objects.polygons import convex_hulls, pad_rings
+from uncertain_objects.polygons import convex_hulls, pad_rings, point_bounds
 from uncertain_objects.support import CONTAINS_RTOL, distinct_vertices
 
 __all__ = ["Hulls", "compact_rings", "pad_rings"]
@@ -179,7 +179,7 @@ class Hulls(Sequence):
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned bounding boxes: lower and upper corners, each (N, 2) [m]."""
-        return self.vertices.min(axis=1), self.vertices.max(axis=1)
+        return point_bounds(self.vertices)
 
     def contains(self, points) -> np.ndarray:
         """Whether hull i holds all of ``points[i]`` (boundary included within the

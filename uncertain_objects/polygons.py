@@ -17,6 +17,21 @@ DEGENERATE_HALF_SIDE = 1e-3
 FLAT_REL_TOL = 1e-9
 
 
+def point_bounds(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Axis-aligned boxes (lo, hi), each (N, 2), of point sets (N, P, 2) such as padded
+    rings [m].
+
+    By ``reduceat`` over the flat point list: numpy reduces a middle axis of length P
+    with a last axis of length 2 several times slower.
+    """
+    n, k = points.shape[:2]
+    if n == 0 or k == 0:
+        return np.zeros((n, 2)), np.zeros((n, 2))
+    flat = points.reshape(n * k, 2)
+    starts = np.arange(0, n * k, k)
+    return np.minimum.reduceat(flat, starts, axis=0), np.maximum.reduceat(flat, starts, axis=0)
+
+
 class Rings:
     """A batch of convex polygons as padded counter-clockwise rings.
 
