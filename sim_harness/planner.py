@@ -243,6 +243,8 @@ class Planner:
         """Per check interval j: each true footprint (J + 1, N, 4, 2) at j and j + 1
         together (one hull computation for every interval)."""
         n = corners.shape[1]
+        if n == 0:
+            return [Rings(np.zeros((0, 3, 2)), np.zeros(0, dtype=np.int64))] * self.J
         flat = _swept_sets(np.concatenate([corners[:-1], corners[1:]], axis=2).reshape(
             self.J * n, -1, 2))
         return [flat[j * n:(j + 1) * n] for j in range(self.J)]

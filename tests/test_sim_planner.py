@@ -680,3 +680,15 @@ def test_row_interpolation_is_numpys_to_the_bit():
         x[:3], x[3] = xp[:3], xp[-1]  # on the knots and at the last one
         ref = np.stack([np.interp(x, xp, r) for r in fp])
         np.testing.assert_array_equal(_interp_rows(x, xp, fp), ref)
+
+
+def test_truth_with_no_vehicles_leaves_every_blocked_candidate_free(planner):
+    """A hull (a false positive, say) blocks candidates while the recorded truth holds no
+    vehicle at all: the truth check runs on empty swept sets."""
+    ego = np.array([0.0, -4.0, 0.0, 25.0])
+    preds = _predictions(planner, np.array([[30.0, -4.0]]), np.array([[10.0, 0.0]]), std=0.3)
+    empty = np.zeros((planner.J + 1, 0, 4, 2))
+    swept = planner.truth_swept(empty)
+    assert len(swept) == planner.J and all(len(s) == 0 for s in swept)
+    plan = planner.plan(ego, 5.0, 2.0, LANES, preds, true_corners=empty)
+    assert plan.blocked.any() and not plan.blocked_true.any()
