@@ -107,6 +107,38 @@ def test_cut_in_vehicle_enters_the_ego_lane_within_the_gap_band():
         adapter.close()
 
 
+@pytest.mark.parametrize("hold", [True, False])
+def test_a_cut_in_never_closes_faster_than_drawn_on_an_ego_that_fell_back(hold):
+    """The ego brakes after the cut-in vehicle appears (it falls back behind the gap
+    reference) and then speeds up to the cut-in: holding the relative speed, the vehicle
+    speeds up with it and the relative speed met is the drawn one or milder; at its floor
+    alone it closes much faster than drawn."""
+    cfg = replace(get_scenario("cut_in"), env=EnvConfig(duration=8.0), times=(4.0,),
+                  relative_speed_range=(-4.0, -4.0), gap_range=(15.0, 15.0),
+                  hold_relative_speed=hold)
+    adapter = HighwayAdapter(cfg.env)
+    try:
+        adapter.reset(1)
+        env = adapter.env.unwrapped
+        script = cfg.script(1)
+        script.reset(env)
+        t = 0.0
+        while not adapter.done and not script.events:
+            script.update(env)
+            # cruise, brake hard once the vehicle is set up (at 1 s), then speed up
+            accel = 0.0 if t < 1.0 else (-5.0 if t < 2.0 else 5.0)
+            adapter.step(np.array([accel, 0.0]))
+            t += cfg.env.dt
+        (event,) = script.events
+        assert event.completed and event.gap >= 15.0 - 0.1
+        if hold:
+            assert event.relative_speed >= -4.0 - 5.0 * cfg.env.dt - 1e-6
+        else:
+            assert event.relative_speed < -4.0 - 3.0
+    finally:
+        adapter.close()
+
+
 def test_cut_in_events_reproduce_per_seed_and_every_ego_meets_the_same_ones():
     cfg = SHORT_CUT_IN
     first = drive(cfg, 5, ego="constant")

@@ -13,7 +13,9 @@ and the longitudinal command optionally taken over by the script:
   is slower than the traffic it set up with) leaves the actor ahead of its reference,
   driving on at the floor until the ego closes up to the reference gap again, so the
   gap met is never smaller than the scripted one and a cautious ego is not dragged
-  down by an actor glued to it;
+  down by an actor glued to it. With ``hold_relative`` the actor ahead of its reference
+  drives at the larger of the floor and the ego's speed plus the relative speed, so an
+  ego that speeds up again never closes in faster than scripted either;
 - ``brake``: decelerate at a fixed rate to a final speed and hold it;
 - ``idm``: highway-env's own IDM toward ``target_speed``.
 
@@ -56,19 +58,25 @@ class ScriptedVehicle(IDMVehicle):
         self._gap_ref = None
         self._rel_speed = 0.0
         self._floor: float | None = None
+        self._hold_relative = False
         self._decel = 0.0
         self._final_speed = 0.0
 
-    def escort(self, gap_ref, rel_speed: float, speed_floor: float | None = None) -> None:
+    def escort(self, gap_ref, rel_speed: float, speed_floor: float | None = None,
+               hold_relative: bool = False) -> None:
         """Hold the bumper gap ``gap_ref(clock)`` [m] to the ego at ego speed + ``rel_speed``;
         with ``speed_floor`` [m/s], at least that gap and at least that speed (see the
-        module docstring)."""
+        module docstring). ``hold_relative``: ahead of the reference (the ego fell back),
+        drive at the larger of the floor and the ego's speed + ``rel_speed`` instead of
+        at the floor, so that an ego speeding up again never closes in faster than
+        ``-rel_speed``: the relative speed met is never more severe than the one drawn."""
         if speed_floor is not None and not (np.isfinite(speed_floor) and speed_floor >= 0):
             raise ValueError(f"speed_floor must be finite and >= 0, got {speed_floor!r}")
         self.mode = "escort"
         self._gap_ref = gap_ref
         self._rel_speed = float(rel_speed)
         self._floor = None if speed_floor is None else float(speed_floor)
+        self._hold_relative = bool(hold_relative)
 
     def brake(self, decel: float, final_speed: float) -> None:
         """Decelerate at ``decel`` [m/s^2] to ``final_speed`` [m/s], then hold it."""
@@ -99,6 +107,8 @@ class ScriptedVehicle(IDMVehicle):
                 self.position[0] = x_ref
             elif x_ref >= self.position[0]:  # at the reference: escorted, at least the floor
                 self.position[0] = x_ref
+                speed = max(speed, self._floor)
+            elif self._hold_relative:  # ahead of it: no slower than ego + rel_speed
                 speed = max(speed, self._floor)
             else:  # ahead of it (the ego fell back): the floor, until the ego closes up
                 speed = self._floor

@@ -49,6 +49,12 @@ class CutInConfig:
         ego that falls back meets it further ahead instead of dragging it down
         (:meth:`~sim_harness.scenarios.actors.ScriptedVehicle.escort`); False: glued to
         the ego on the drawn gap reference whatever it does.
+    hold_relative_speed : with the speed floor, a cut-in vehicle ahead of its reference
+        drives at the larger of its floor and the ego's speed plus the drawn relative
+        speed, so the relative speed met at the cut-in is never more severe than drawn;
+        False: at its floor, and an ego that fell back and sped up again meets it closing
+        at up to -13 m/s where -6 m/s was drawn (on 156 seeds of the must-show options,
+        14 of the 18 cut-ins that our planner on true boxes crashed in).
     """
 
     env: EnvConfig = field(default_factory=lambda: EnvConfig(duration=30.0))
@@ -63,6 +69,7 @@ class CutInConfig:
     release_speed: float = 30.0
     ego_target_speed: float | None = 30.0
     escort_speed_floor: bool = True
+    hold_relative_speed: bool = True
 
     name = "cut_in"
 
@@ -137,7 +144,8 @@ class CutInScript(EventScript):
                 v0 = max(ego.speed + self.rel_speeds[i], 0.0)
                 v = spawn(road, lane, x, v0, ego, now, lateral_tau_s=cfg.lateral_tau_s)
                 v.escort(ref, float(self.rel_speeds[i]),
-                         speed_floor=v0 if cfg.escort_speed_floor else None)
+                         speed_floor=v0 if cfg.escort_speed_floor else None,
+                         hold_relative=cfg.hold_relative_speed)
                 self.actors.append(v)
                 self._vehicle[i], self._state[i] = v, "setup"
             elif state == "setup" and now >= t0 - 1e-9:
