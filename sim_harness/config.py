@@ -324,7 +324,7 @@ class PlannerConfig:
         cannot avoid them; the speed QP then takes its gaps from the leads only (mean
         box in the ego's band).
     forward_only : clip each object's hulls at later check times to the half-plane
-        ahead of the rear of its hull now (:func:`sim_harness.planner.forward_only`):
+        ahead of the rear of its hull now (:func:`sim_harness.check_sets.forward_only`):
         vehicles never reverse, so the clip keeps the plan's union bound and removes
         the backward tail of a stopped car's forecast hull.
     fallback_brake : the deceleration [m/s^2] of the contingency fallbacks and of the
@@ -338,7 +338,7 @@ class PlannerConfig:
         is assumed able to brake at from now to standstill when the fallbacks are
         checked (None, default: the forecast as it is). Each object's hull at a check
         time is stretched back along the road by how far short of its forecast a
-        vehicle braking that hard stops (:func:`sim_harness.planner.braking_envelope`):
+        vehicle braking that hard stops (:func:`sim_harness.check_sets.braking_envelope`):
         a fallback clear of it brakes clear of a lead that brakes at up to that rate at
         any moment, the responsibility-sensitive-safety assumption on the vehicle
         ahead, which a constant-velocity forecast does not make.

@@ -21,6 +21,14 @@ from typing import NamedTuple
 
 import numpy as np
 
+from sim_harness.check_sets import (
+    boxes_of,
+    braking_envelope,
+    forward_only,
+    meets_any,
+    per_step,
+    swept_sets,
+)
 from sim_harness.config import EnvConfig, PlannerConfig, contingency_steps, fallback_decel
 from sim_harness.controller import (
     ControllerGains,
@@ -29,7 +37,6 @@ from sim_harness.controller import (
     rollout,
     speed_profile,
 )
-from sim_harness.forecast import stopping_travel
 from sim_harness.lattice import LatticeConfig, generate
 from sim_harness.risk_allocation import horizon_levels
 from sim_harness.speed_qp import NO_GAP, SpeedQP
@@ -41,7 +48,7 @@ from uncertain_objects import (
     risk_bounds,
 )
 from uncertain_objects.boxes import box_corners
-from uncertain_objects.polygons import Rings, convex_hulls, point_bounds
+from uncertain_objects.polygons import Rings, point_bounds
 
 LANE_CHANGE_COST = 3.0  # [m] of progress a lane change must buy
 #: [m] of progress per second a lattice lane change is slower than the fastest pace: the
@@ -204,10 +211,10 @@ class Planner:
         steps = np.arange(self.J)[:, None] * m + np.arange(m + 1)[None, :]  # (J, m + 1)
         sets = pts[:, steps].reshape(c * self.J, -1, 2)
         if against is None:
-            return _swept_sets(sets)
+            return swept_sets(sets)
         lo, hi = point_bounds(sets)
-        need = _meets_any(lo.reshape(c, self.J, 2), hi.reshape(c, self.J, 2), against)
-        return _swept_sets(sets, need.ravel(), lo, hi)
+        need = meets_any(lo.reshape(c, self.J, 2), hi.reshape(c, self.J, 2), against)
+        return swept_sets(sets, need.ravel(), lo, hi)
 
     def reach(self, v: np.ndarray) -> np.ndarray:
         """How far ahead of its front the checked footprint reaches [m], per fine step of
@@ -245,7 +252,7 @@ class Planner:
         n = corners.shape[1]
         if n == 0:
             return [Rings(np.zeros((0, 3, 2)), np.zeros(0, dtype=np.int64))] * self.J
-        flat = _swept_sets(np.concatenate([corners[:-1], corners[1:]], axis=2).reshape(
+        flat = swept_sets(np.concatenate([corners[:-1], corners[1:]], axis=2).reshape(
             self.J * n, -1, 2))
         return [flat[j * n:(j + 1) * n] for j in range(self.J)]
 
@@ -267,7 +274,7 @@ class Planner:
         ``ego``: :meth:`ego_swept`'s batch, or per candidate a list of J polygons."""
         if len(ego) == 0 or sum(len(o) for o in obstacles) == 0:
             return np.zeros((self._n_candidates(ego), len(obstacles)), dtype=bool)
-        checker = CollisionChecker(_per_step(obstacles))
+        checker = CollisionChecker(per_step(obstacles))
         return np.asarray(checker.query_trajectories(ego).by_step, dtype=bool)
 
     def conflict_hits(self, ego: Rings | list[list[np.ndarray]], obstacles: list
@@ -278,7 +285,7 @@ class Planner:
         per = np.zeros((self._n_candidates(ego), len(obstacles), n_obj), dtype=bool)
         if len(ego) == 0 or n_obj == 0:
             return per.any(axis=2), per
-        checker = CollisionChecker(_per_step(obstacles))
+        checker = CollisionChecker(per_step(obstacles))
         res = checker.query_trajectories(ego)
         for c, hits in enumerate(res.hits):
             for j, m in hits:
@@ -474,7 +481,7 @@ class Planner:
         obstacles = self.object_swept(steps)
         # The ego's swept sets are exact where they may meet a hull or, for the metrics,
         # a true footprint; elsewhere their bounding boxes (the same check answers).
-        against = [_boxes_of(o) for o in obstacles]
+        against = [boxes_of(o) for o in obstacles]
         if true_corners is not None and true_corners.shape[1]:
             cmin, cmax = true_corners.min(axis=2), true_corners.max(axis=2)  # (J + 1, N, 2)
             tlo, thi = np.minimum(cmin[:-1], cmin[1:]), np.maximum(cmax[:-1], cmax[1:])
@@ -699,102 +706,10 @@ class Planner:
 STALL_M = 0.1
 
 
-def braking_envelope(steps: list[Hulls], x: np.ndarray, v: np.ndarray, times: np.ndarray,
-                     decel: float) -> list[Hulls]:
-    """Each object's hulls at the check times, stretched back along the road by how far
-    short of its forecast it would be, braking at ``decel`` [m/s^2] from now to
-    standstill: ``max(d_forecast(t) - d_brake(t), 0)``, ``d_forecast`` the forecast
-    mean's along-road travel since now, ``d_brake`` the travel of its speed now braked
-    at ``decel`` (:func:`~sim_harness.forecast.stopping_travel`).
-
-    A stretched hull holds the footprint whenever the forecast hull holds the footprint
-    the vehicle would have without braking that hard, so checked against these the
-    contingency fallback stays clear of a lead braking at up to ``decel`` at any
-    moment (docs/design.md, "Leads that brake"). ``x``: (J + 1, M) the forecast means'
-    along-road positions at the check ``times``; ``v``: (M,) speeds now (the objects of
-    ``steps``).
-    """
-    v = np.maximum(v, 0.0)
-    out = []
-    for h, xj, t in zip(steps, x, times):
-        if t <= 0:
-            out.append(h)
-            continue
-        short = xj - x[0] - stopping_travel(v, float(decel), float(t))
-        out.append(h.stretched((-1.0, 0.0), np.maximum(short, 0.0)))
-    return out
-
-
-def forward_only(steps: list[Hulls]) -> list[Hulls]:
-    """Each object's hulls at the check times (the same objects in each), the later
-    ones clipped to the half-plane ahead of where its hull now begins along the road.
-
-    Vehicles on the road never reverse (:func:`sim_harness.env_adapter.no_reversing`),
-    so wherever the hull now holds the footprint, no later footprint lies behind the
-    hull's rear: a clipped hull misses only where the hull itself or the hull now
-    misses, and the hull now is checked too, so the union bound over the plan's steps
-    is the same. What it removes is the backward tail a forecast error model puts on a
-    slow or stopped car (docs/design.md, "forward-only hulls").
-    """
-    rear = steps[0].bounds[0][:, 0]
-    return [steps[0]] + [h.clipped((1.0, 0.0), rear) for h in steps[1:]]
-
-
 def _without(raw: np.ndarray, per: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """Conflicts (C, J) of :meth:`Planner.conflict_hits` output without the (J, M)
     conflicts in ``mask`` (``raw`` as it is when there are no obstacles)."""
     return (per & ~mask[None]).any(axis=2) if per.shape[2] else raw
-
-
-def _swept_sets(sets: np.ndarray, need: np.ndarray | None = None, lo: np.ndarray | None = None,
-                hi: np.ndarray | None = None) -> Rings:
-    """Convex hulls of point sets (N, P, 2) as one ``Rings`` batch; with ``need`` (N,)
-    bool, only those sets' hulls, the others their bounding boxes ``lo``, ``hi`` (N, 2)
-    as counter-clockwise rectangles."""
-    if need is None or need.all():
-        return Rings(*convex_hulls(sets))
-    idx = np.flatnonzero(need)
-    rect = np.stack([lo, np.stack([hi[:, 0], lo[:, 1]], axis=1), hi,
-                     np.stack([lo[:, 0], hi[:, 1]], axis=1)], axis=1)  # (N, 4, 2) CCW
-    counts = np.full(len(sets), 4, dtype=np.int64)
-    if idx.size == 0:
-        return Rings(rect, counts)
-    verts, c = convex_hulls(sets[idx])
-    k = max(4, verts.shape[1])
-    out = np.concatenate([rect, np.repeat(rect[:, 3:], k - 4, axis=1)], axis=1)
-    out[idx, :verts.shape[1]] = verts
-    out[idx, verts.shape[1]:] = verts[:, -1:]
-    counts[idx] = c
-    return Rings(out, counts)
-
-
-def _meets_any(lo: np.ndarray, hi: np.ndarray, against: list[tuple[np.ndarray, np.ndarray]]
-               ) -> np.ndarray:
-    """(C, J) whether box (lo, hi) (C, J, 2) of candidate c in interval j meets (or
-    touches) any box of ``against[j]`` (lo, hi), each (M_j, 2)."""
-    out = np.zeros(lo.shape[:2], dtype=bool)
-    for j, (a, b) in enumerate(against):
-        if len(a):
-            out[:, j] = ((lo[:, j, None, :] <= b[None]) & (hi[:, j, None, :] >= a[None])
-                         ).all(axis=2).any(axis=1)
-    return out
-
-
-def _boxes_of(items) -> tuple[np.ndarray, np.ndarray]:
-    """Bounding boxes (lo, hi), each (M, 2), of a Hulls or Rings batch or a list of
-    polygons (``Hull`` objects or vertex arrays)."""
-    if isinstance(items, (Hulls, Rings)):
-        return point_bounds(items.vertices)
-    if len(items) == 0:
-        return np.zeros((0, 2)), np.zeros((0, 2))
-    verts = [np.asarray(getattr(v, "vertices", v), dtype=np.float64) for v in items]
-    return np.array([v.min(axis=0) for v in verts]), np.array([v.max(axis=0) for v in verts])
-
-
-def _per_step(obstacles: list) -> list:
-    """Obstacles per check interval as the CollisionChecker takes them: batches as they
-    are, anything else as a list."""
-    return [o if isinstance(o, (Hulls, Rings)) else list(o) for o in obstacles]
 
 
 def _interp_rows(x: np.ndarray, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:

@@ -411,7 +411,7 @@ def test_forward_only_cuts_the_backward_tail_and_keeps_the_footprint():
     it and whose forecast hulls reach 25 m behind it: clipped to ahead of the hull now's
     rear (x >= 16.5), the later hulls lose the tail, keep the footprint, and are
     smaller; an object already ahead of its hull now is left as it was."""
-    from sim_harness.planner import forward_only
+    from sim_harness.check_sets import forward_only
 
     def box(x0, x1, y0, y1):
         return [[x0, y0], [x1, y0], [x1, y1], [x0, y1]]
@@ -499,7 +499,7 @@ def test_braking_envelope_stretches_back_by_the_braking_shortfall():
     at 8 m/s^2 the lead falls 20 - 16 = 4 m short after 1 s and 60 - 25 = 35 m after 3 s
     (stopped at 2.5 s), so its hulls reach that much further back; the stopped car's
     are left as they were, and so is the hull now."""
-    from sim_harness.planner import braking_envelope
+    from sim_harness.check_sets import braking_envelope
 
     times = np.array([0.0, 1.0, 3.0])
     x = np.array([[10.0, 40.0], [30.0, 40.0], [70.0, 40.0]])  # lead, stopped car
@@ -627,8 +627,8 @@ def test_swept_ego_batch_gives_the_conflicts_of_per_candidate_lists(planner):
 def test_swept_sets_far_from_every_obstacle_become_their_boxes_with_the_same_answers(planner):
     """ego_swept(..., against=boxes) hulls only the sets whose bounding box meets an
     obstacle's; the rest are their boxes, and every check answers as with hulls."""
+    from sim_harness.check_sets import boxes_of
     from sim_harness.controller import rollout
-    from sim_harness.planner import _boxes_of
 
     rng = np.random.default_rng(11)
     ego = np.array([0.0, -4.0, 0.0, 25.0])
@@ -650,7 +650,7 @@ def test_swept_sets_far_from_every_obstacle_become_their_boxes_with_the_same_ans
             obstacles = [list(o) for o in obstacles]
             obstacles[j].append(touch)
         exact = planner.ego_swept(ro, 5.0, 2.0)
-        cheap = planner.ego_swept(ro, 5.0, 2.0, [_boxes_of(o) for o in obstacles])
+        cheap = planner.ego_swept(ro, 5.0, 2.0, [boxes_of(o) for o in obstacles])
         assert len(cheap) == len(exact)
         boxed = cheap.counts == 4
         assert boxed.any()
