@@ -105,10 +105,11 @@ class ScriptedVehicle(IDMVehicle):
             speed = max(along + self._rel_speed, 0.0)
             if self._floor is None:
                 self.position[0] = x_ref
-            elif x_ref >= self.position[0]:  # at the reference: escorted, at least the floor
-                self.position[0] = x_ref
-                speed = max(speed, self._floor)
-            elif self._hold_relative:  # ahead of it: no slower than ego + rel_speed
+            elif x_ref >= self.position[0] or self._hold_relative:
+                # at the reference (escorted there), or ahead of it holding the relative
+                # speed: ego + rel_speed, at least the floor
+                if x_ref >= self.position[0]:
+                    self.position[0] = x_ref
                 speed = max(speed, self._floor)
             else:  # ahead of it (the ego fell back): the floor, until the ego closes up
                 speed = self._floor
