@@ -141,6 +141,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lateral-noise", type=float_in(0.0, 100.0, lo_open=True), default=None,
                    help="the tracker's process noise across the road [m^2/s^3] (default: "
                    "the same as along it, 0.5)")
+    p.add_argument("--maneuver-lateral-noise", type=float_in(0.0, 1e4, lo_open=True),
+                   default=None,
+                   help="the tracker's maneuver pass across the road [m^2/s^3] (default: "
+                   "the filter's own): a track that a lane change takes out of the gate "
+                   "is offered its detection again at this density")
     p.add_argument("--forecast-model", default="mixture", choices=("mixture", "lane_keep",
                                                                      "quantile"),
                    help="error model of a fitted forecast: mixture (lateral lane-change "
@@ -215,6 +220,7 @@ def _base_config(args: argparse.Namespace, scenario: str = "cruise"):
         raise CommandError(str(exc)) from None
     tracker = replace(base.tracker, forecast=_forecast(args.forecast, scenario),
                       lateral_noise=args.lateral_noise,
+                      maneuver_lateral_noise=args.maneuver_lateral_noise,
                       braking_forecast=args.braking_forecast,
                       lane_forecast=args.lane_forecast,
                       calibrate_detections=args.calibrate_detections,

@@ -183,6 +183,13 @@ class TrackerConfig:
         ``confirm_hits`` more: the planner loses the lead while it brakes. Its price:
         under-reported noise (miscalibration 2) lets outliers that the gate would drop
         pull the velocity (docs/design.md, "tracker").
+    maneuver_lateral_noise : the maneuver pass's density across the road [m^2/s^3]
+        (None: the filter's own). highway-env's MOBIL cars start a lane change at up to
+        6-7 m/s across the road within one 0.2 s frame; with a lateral density small
+        enough for steady lanes (``lateral_noise`` 0.02) the car leaves the gate across
+        the road in the frame it starts, its track coasts in its old lane and dies,
+        and the planner sees no car in the lane it enters until the new track is
+        confirmed (docs/design.md, "tracker").
     initiation_speed_std : along-road speed std [m/s] of the two-point initiation
         pass (None: off; :func:`sim_harness.tracker.tracker_step`): a track born last
         frame that no detection fits within the gate of its birth prior (the ego's
@@ -222,6 +229,7 @@ class TrackerConfig:
     forecast: ForecastFit | None = None
     lateral_noise: float | None = None
     maneuver_noise: float | None = 50.0
+    maneuver_lateral_noise: float | None = None
     braking_forecast: bool = False
     initiation_speed_std: float | None = 20.0
     lane_forecast: bool = False
@@ -235,6 +243,8 @@ class TrackerConfig:
             _positive("lateral_noise", self.lateral_noise)
         if self.maneuver_noise is not None:
             _positive("maneuver_noise", self.maneuver_noise)
+        if self.maneuver_lateral_noise is not None:
+            _positive("maneuver_lateral_noise", self.maneuver_lateral_noise)
         if self.initiation_speed_std is not None:
             _positive("initiation_speed_std", self.initiation_speed_std)
         if self.forecast is not None and not isinstance(self.forecast, ForecastFit):
@@ -252,7 +262,9 @@ class TrackerConfig:
     @property
     def maneuver(self):
         """The maneuver pass's density (along, across) the road: ``maneuver_noise``
-        along it, the filter's own across it (braking is along the road)."""
+        along it; across it ``maneuver_lateral_noise``, or the filter's own."""
+        if self.maneuver_lateral_noise is not None:
+            return (self.maneuver_noise, self.maneuver_lateral_noise)
         n = self.noise
         across = n if np.isscalar(n) else n[1]
         return (self.maneuver_noise, across)

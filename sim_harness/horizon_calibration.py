@@ -37,7 +37,7 @@ from sim_harness.scenarios import get_scenario
 from sim_harness.scenarios.drive import reference_accel
 from sim_harness.tracker import Tracker
 from uncertain_objects import Calibrator, UncertainBoxes, confidence_hulls
-from uncertain_objects.stats import wilson
+from uncertain_objects.stats import cluster_interval, wilson
 
 #: Held-out episodes the horizon calibration drives, each this long whatever the
 #: setting's episodes are. Detector perception: 16 (about 25 s each on 2 cores); in
@@ -75,11 +75,21 @@ class HorizonCalibrator:
 @dataclass
 class ForecastPairs:
     """Per horizon step: forecast boxes (centred on the ego at forecast time, the sensor
-    origin they carry kept at the ego) and the true footprints (K, 4, 2) at that time."""
+    origin they carry kept at the ego), the true footprints (K, 4, 2) at that time and
+    the episode (index into the seeds driven) of each block of pairs."""
 
     times: np.ndarray
     boxes: list[list[UncertainBoxes]]
     corners: list[list[np.ndarray]]
+    episodes: list[list[int]] | None = None
+
+    def episode_of(self, j: int) -> np.ndarray:
+        """(K,) the episode of each of step j's stacked pairs."""
+        if self.episodes is None:
+            raise ValueError("these pairs carry no episode index")
+        return np.concatenate([np.full(len(b), e, dtype=np.int64)
+                               for b, e in zip(self.boxes[j], self.episodes[j])]
+                              or [np.zeros(0, dtype=np.int64)])
 
     def step(self, j: int) -> tuple[UncertainBoxes | None, np.ndarray]:
         """Step j's boxes and footprints, stacked (None and no rows when there are none)."""
@@ -99,9 +109,10 @@ def forecast_pairs(cfg: SimConfig, seeds) -> ForecastPairs:
     times = planner.check_dt * np.arange(n_checks + 1)
     boxes: list[list[UncertainBoxes]] = [[] for _ in times]
     corners: list[list[np.ndarray]] = [[] for _ in times]
+    episodes: list[list[int]] = [[] for _ in times]
     scenario = get_scenario(cfg.scenario)
     det_calibrator = detection_calibrator(cfg)
-    for seed in seeds:
+    for episode, seed in enumerate(seeds):
         adapter = HighwayAdapter(cfg.env, ego="planner")
         script = scenario.script(int(seed))
         try:
@@ -154,7 +165,8 @@ def forecast_pairs(cfg: SimConfig, seeds) -> ForecastPairs:
                 boxes[j].append(preds[j].select(np.asarray(keep)).transform(
                     shift, frame="ego-centred"))
                 corners[j].append(np.stack([seen[int(truth[k])] for k in keep]) - ego_xy)
-    return ForecastPairs(times, boxes, corners)
+                episodes[j].append(episode)
+    return ForecastPairs(times, boxes, corners, episodes)
 
 
 def planner_levels(planner: PlannerConfig) -> np.ndarray:
@@ -218,19 +230,24 @@ def horizon_coverage(cfg: SimConfig, methods, seeds, calibrator: HorizonCalibrat
     Returns
     -------
     dict: ``times`` (J + 1,), ``levels`` (the hull level per step) and per method
-    ``coverage``, ``lo``, ``hi`` (95 % Wilson interval over pairs; pairs of one episode
-    are correlated, so it is narrower than the truth) and ``n`` per step.
+    ``coverage``, ``lo``, ``hi`` (95 % cluster-robust interval over episodes,
+    :func:`uncertain_objects.stats.cluster_interval`: pairs of one episode share its
+    vehicles and scenes and are far from independent), ``wilson_lo``, ``wilson_hi``
+    (the interval over pairs as if they were independent, narrower), ``n`` (pairs)
+    and ``per_episode`` (each episode's coverage) per step.
     """
+    seeds = list(seeds)
     pairs = forecast_pairs(cfg, seeds)
     levels = planner_levels(cfg.planner)
     out = {"times": pairs.times.tolist(), "levels": levels.tolist()}
     for method in methods:
-        cov, lo, hi, ns = [], [], [], []
+        cov, lo, hi, wlo, whi, ns, per = [], [], [], [], [], [], []
         for j in range(pairs.times.size):
             bx, truth = pairs.step(j)
             if bx is None:
-                cov.append(float("nan")), lo.append(float("nan")), hi.append(float("nan"))
-                ns.append(0)
+                for col in (cov, lo, hi, wlo, whi):
+                    col.append(float("nan"))
+                ns.append(0), per.append([])
                 continue
             opts = {}
             if method == "calibrated":
@@ -240,7 +257,14 @@ def horizon_coverage(cfg: SimConfig, methods, seeds, calibrator: HorizonCalibrat
             hulls = confidence_hulls(bx, float(levels[j]), method, **opts)
             inside = np.asarray(hulls.contains(truth), dtype=bool)
             k, n = int(inside.sum()), int(inside.size)
-            a, b = wilson(k, n)
-            cov.append(k / n), lo.append(float(a)), hi.append(float(b)), ns.append(n)
-        out[method] = {"coverage": cov, "lo": lo, "hi": hi, "n": ns}
+            ep = pairs.episode_of(j)
+            ke = np.bincount(ep, weights=inside, minlength=len(seeds))
+            ne = np.bincount(ep, minlength=len(seeds))
+            a, b = cluster_interval(ke, ne)
+            wa, wb = wilson(k, n)
+            cov.append(k / n), lo.append(a), hi.append(b), ns.append(n)
+            wlo.append(float(wa)), whi.append(float(wb))
+            per.append([float(x / m) if m else float("nan") for x, m in zip(ke, ne)])
+        out[method] = {"coverage": cov, "lo": lo, "hi": hi, "wilson_lo": wlo,
+                       "wilson_hi": whi, "n": ns, "per_episode": per}
     return out

@@ -4,8 +4,9 @@ For one setting (scenario, perception, miscalibration, latency, tracker, forecas
 p and risk allocation) the ``calibrated`` hull's horizon calibrator is fitted on held-out
 episodes (:mod:`sim_harness.horizon_calibration`), then every hull method's forecast
 hulls are scored on other held-out episodes: the share of (forecast, truth) pairs whose
-true footprint lies inside the hull, per check time, with 95 % Wilson intervals over
-pairs. Writes ``horizon.json``, ``horizon.md`` and ``horizon.png`` to the output folder.
+true footprint lies inside the hull, per check time, with 95 % cluster-robust intervals
+over episodes (:func:`uncertain_objects.stats.cluster_interval`). Writes
+``horizon.json``, ``horizon.md`` and ``horizon.png`` to the output folder.
 """
 
 from __future__ import annotations
@@ -51,9 +52,10 @@ def write_horizon(out: Path, res: dict) -> list[Path]:
     lines = [f"# Forecast hull coverage per horizon step: {st['scenario']}, {st['perception']} "
              f"perception, miscalibration {st['miscalibration']:g}", "",
              f"Forecast {st['forecast']}; risk allocation {st['risk_allocation']} (the level "
-             f"per step below); {st['episodes']} held-out episodes scored, pairs of one "
-             "episode correlated, so the Wilson intervals over pairs are narrower than "
-             "the truth.", "",
+             f"per step below); {st['episodes']} held-out episodes scored. Intervals: "
+             "95 % cluster-robust over episodes (pairs of one episode share its vehicles and "
+             "scenes, so an interval over pairs, which the JSON keeps as wilson_lo / "
+             "wilson_hi, would be too narrow).", "",
              "| t [s] | level | " + " | ".join(res["methods"]) + " | pairs |",
              "|---" * (len(res["methods"]) + 3) + "|"]
     for j, t in enumerate(res["times"]):

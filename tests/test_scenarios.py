@@ -28,6 +28,13 @@ def run(cfg, seed, steps):
     return adapter, env, script
 
 
+def empty_road(duration):
+    """``cruise``'s road with the planner-mode ego alone on it: config, adapter, env."""
+    cfg = replace(get_scenario("cruise"), env=EnvConfig(vehicles=0, duration=duration))
+    adapter, env, _ = run(cfg, 0, 0)
+    return cfg, adapter, env
+
+
 def step(adapter, env, script, reference=False):
     """One policy step: the script's events, then the ego's action."""
     if adapter.done:
@@ -332,8 +339,7 @@ def test_a_later_spawn_never_clears_an_actor_whose_event_is_pending():
 
 @pytest.mark.parametrize("floor", [None, 25.0])
 def test_an_escort_with_a_speed_floor_lets_a_braking_ego_fall_back(floor):
-    cfg = replace(get_scenario("cruise"), env=EnvConfig(vehicles=0, duration=6.0))
-    adapter, env, _ = run(cfg, 0, 0)
+    cfg, adapter, env = empty_road(6.0)
     try:
         ego = env.vehicle
         ego.speed = 25.0
@@ -366,8 +372,7 @@ def test_an_escort_with_a_speed_floor_lets_a_braking_ego_fall_back(floor):
 
 
 def test_an_escort_rejects_a_bad_speed_floor():
-    cfg = replace(get_scenario("cruise"), env=EnvConfig(vehicles=0, duration=2.0))
-    adapter, env, _ = run(cfg, 0, 0)
+    cfg, adapter, env = empty_road(2.0)
     try:
         v = spawn(env.road, lane_of(env.vehicle), env.vehicle.position[0] + 30.0, 20.0,
                   env.vehicle, 0.0)
@@ -383,8 +388,7 @@ def test_traffic_never_reverses_behind_a_stopped_car():
     # stopped car (a 1 m bumper gap) and reverses, at up to 2.3 m/s within 1 s
     # (Vehicle.MIN_SPEED is -40 m/s); the adapter stops it at 0
     from highway_env.vehicle.behavior import IDMVehicle
-    cfg = replace(get_scenario("cruise"), env=EnvConfig(vehicles=0, duration=6.0))
-    adapter, env, _ = run(cfg, 0, 0)
+    cfg, adapter, env = empty_road(6.0)
     try:
         ego = env.vehicle
         lane = lane_of(ego)
@@ -403,5 +407,41 @@ def test_traffic_never_reverses_behind_a_stopped_car():
             adapter.step(np.array([0.0, 0.0]))
             assert car.speed == 0.0
             assert car.position[0] > start - 0.1  # at most one policy step of braking
+    finally:
+        adapter.close()
+
+
+@pytest.mark.parametrize("enter", [False, True])
+def test_an_escort_behind_yields_when_the_ego_enters_its_lane(enter):
+    # an overtaking actor escorted from 25 m behind at +7 m/s in the next lane; an ego that
+    # moves into that lane ahead of it becomes its leader: the actor yields to IDM
+    # (a kinematic escort would drive into the ego from behind), else it passes
+    cfg, adapter, env = empty_road(8.0)
+    try:
+        ego = env.vehicle
+        ego.speed = 25.0
+        other = lane_of(ego) + (1 if lane_of(ego) == 0 else -1)
+        x = ego.position[0] - ego.LENGTH - 25.0
+        v = spawn(env.road, other, x, ego.speed + 7.0, ego, 0.0)
+        v.escort(lambda t: -25.0 + 7.0 * t, 7.0, speed_floor=ego.speed + 7.0)
+        adapter.step(np.array([0.0, 0.0]))
+        if enter:
+            lane = env.road.network.get_lane(lane_index(env.road, other))
+            ego.position = lane.position(lane.local_coordinates(ego.position)[0], 0.0)
+            ego.heading = lane.heading_at(0.0)
+            ego.on_state_update()
+        gaps = []
+        for _ in range(25):  # 5 s: the reference passes the ego after 3.6 s
+            adapter.step(np.array([0.0, 0.0]))
+            gaps.append(v.position[0] - ego.position[0])
+        assert not ego.crashed
+        assert v.yielded is enter
+        if enter:  # IDM behind its leader: it falls back to its own gap, never into it
+            assert v.mode == "idm"
+            assert max(gaps) < -ego.LENGTH
+            assert v.speed < ego.speed + 1.0
+        else:  # escorted past the ego along its reference
+            assert v.mode == "escort"
+            assert gaps[-1] > 0.0
     finally:
         adapter.close()

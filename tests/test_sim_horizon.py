@@ -14,6 +14,7 @@ from sim_harness.horizon_calibration import (
     calibration_key,
     fit_horizon_calibration,
     forecast_pairs,
+    horizon_coverage,
 )
 from sim_harness.planner import Planner
 from sim_harness.risk_allocation import horizon_levels
@@ -152,6 +153,28 @@ def test_forecast_pairs_match_forecasts_with_their_vehicles_later():
     err_far = np.hypot(*(bx.mean[:, :2] - truth.mean(axis=1)).T)
     assert np.median(err_far) > np.median(err)  # 3.2 s ahead the error has grown
     assert np.all(np.hypot(*bx.origin) == 0)  # ego-centred at forecast time
+
+
+def test_horizon_coverage_pools_its_episodes_and_intervals_span_them():
+    """Coverage per step is the pooled share over the episodes' pairs; each pair knows
+    its episode; the interval is over episodes (wider than the one over pairs when the
+    episodes differ) and holds the pooled share."""
+    cfg = _short()
+    seeds = [1_000_000, 1_000_001, 1_000_002]
+    res = horizon_coverage(cfg, ["joint"], seeds)
+    pairs = forecast_pairs(cfg, seeds)
+    for j in (0, 4, 8):
+        r = res["joint"]
+        ep = pairs.episode_of(j)
+        assert ep.size == r["n"][j] and set(ep.tolist()) <= {0, 1, 2}
+        per = np.array(r["per_episode"][j])
+        ne = np.bincount(ep, minlength=3)
+        assert r["coverage"][j] == pytest.approx(float(np.nansum(per * ne) / ne.sum()))
+        assert r["lo"][j] <= r["coverage"][j] <= r["hi"][j]
+        if np.nanmax(per) - np.nanmin(per) > 0.05:
+            assert r["hi"][j] - r["lo"][j] > r["wilson_hi"][j] - r["wilson_lo"][j]
+    one = horizon_coverage(cfg, ["joint"], seeds[:1])  # one episode: no spread to show
+    assert np.isnan(one["joint"]["lo"][0]) and np.isfinite(one["joint"]["wilson_lo"][0])
 
 
 def test_horizon_calibration_holds_its_level_on_its_own_pairs():

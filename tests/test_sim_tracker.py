@@ -396,3 +396,58 @@ def test_lane_forecast_stops_the_lateral_mean_at_the_lane_being_entered():
     for b, c in zip(ln, cv):
         np.testing.assert_array_equal(b.cov, c.cov)
         np.testing.assert_array_equal(b.mean[:, 0], c.mean[:, 0])
+
+
+def _mobil_lane_change(seconds=4.0):
+    """A highway-env traffic car (default steering) changing lanes at 25 m/s: its
+    positions every 0.2 s policy step, the change commanded after 1 s."""
+    from sim_harness.config import EnvConfig
+    from sim_harness.env_adapter import HighwayAdapter
+    from sim_harness.scenarios.actors import lane_index, lane_of, spawn
+
+    adapter = HighwayAdapter(EnvConfig(vehicles=0, duration=seconds + 1.0))
+    adapter.reset(0)
+    try:
+        env = adapter.env.unwrapped
+        ego = env.vehicle
+        lane = lane_of(ego)
+        other = lane + (1 if lane == 0 else -1)
+        v = spawn(env.road, lane, ego.position[0] + 60.0, 25.0, ego, 0.0)
+        xy = []
+        for k in range(int(round(seconds / 0.2))):
+            if k == 5:
+                v.target_lane_index = lane_index(env.road, other)
+            adapter.step(np.array([0.0, 0.0]))
+            xy.append(v.position.copy())
+        return np.array(xy)
+    finally:
+        adapter.close()
+
+
+def test_the_lateral_maneuver_pass_keeps_a_lane_changing_car_on_its_track():
+    # highway-env's lane change reaches about 6 m/s across the road within a step; with a
+    # small lateral density the exact (oracle) positions leave the gate across the road,
+    # the track is lost and re-born; the maneuver pass across the road keeps one track
+    xy = _mobil_lane_change()
+    vy = np.abs(np.diff(xy[:, 1])) / 0.2
+    assert vy.max() > 5.0  # the manoeuvre the pass is for
+    for cfg, one in ((TrackerConfig(lateral_noise=0.02), False),
+                     (TrackerConfig(lateral_noise=0.02, maneuver_lateral_noise=50.0), True)):
+        tracker = Tracker(cfg)
+        tracker.velocity_prior = np.array([25.0, 0.0])
+        ids = set()
+        for k, p in enumerate(xy):
+            tracker.step(_det([p], var=0.0), 0.2 if k else 0.0)
+            ids.update(int(i) for i in tracker.confirmed().ids)
+        assert (len(ids) == 1) is one, ids
+        if one:  # and its state ends in the new lane at rest across the road
+            x = tracker.tracks.x[0]
+            assert x[1] == pytest.approx(xy[-1, 1], abs=0.2)
+            assert abs(x[3]) < 1.0
+
+
+def test_the_lateral_maneuver_density_is_validated_and_used():
+    assert TrackerConfig(lateral_noise=0.02).maneuver == (50.0, 0.02)
+    assert TrackerConfig(lateral_noise=0.02, maneuver_lateral_noise=40.0).maneuver == (50.0, 40.0)
+    with pytest.raises(ValueError, match="maneuver_lateral_noise"):
+        TrackerConfig(maneuver_lateral_noise=0.0)

@@ -8,7 +8,11 @@ and the longitudinal command optionally taken over by the script:
   (a kinematic placement: the actor's acceleration is the ego's own). This places an
   actor relative to the ego whatever the ego does, so every arm of a sweep meets the
   same gap and relative speed at the event (docs/design.md, "scenarios"); from the
-  event on the actor is an ordinary highway-env vehicle. With a speed floor the actor
+  event on the actor is an ordinary highway-env vehicle. An escorted actor behind the
+  ego whose lane the ego enters (the ego becomes its IDM leader) *yields*: it is
+  handed to highway-env's IDM at once (:attr:`ScriptedVehicle.yielded`), because a
+  kinematic placement would drive into the ego from behind, a crash no driver
+  could avoid and no traffic would cause. With a speed floor the actor
   never drives slower than the floor: an ego that falls back (brakes for the actor, or
   is slower than the traffic it set up with) leaves the actor ahead of its reference,
   driving on at the floor until the ego closes up to the reference gap again, so the
@@ -61,6 +65,8 @@ class ScriptedVehicle(IDMVehicle):
         self._hold_relative = False
         self._decel = 0.0
         self._final_speed = 0.0
+        #: the ego entered the escorted actor's lane ahead of it; IDM drives it since
+        self.yielded = False
 
     def escort(self, gap_ref, rel_speed: float, speed_floor: float | None = None,
                hold_relative: bool = False) -> None:
@@ -94,7 +100,11 @@ class ScriptedVehicle(IDMVehicle):
         super().act()
         if self.crashed:
             return
-        if self.mode == "escort" and self.ego is not None:
+        if self.mode == "escort" and self.ego is not None and self._ego_leads():
+            # the ego moved into the actor's lane ahead of it: yield, keeping the IDM
+            # command that super().act() computed with the ego as the leader
+            self.mode, self.yielded = "idm", True
+        elif self.mode == "escort" and self.ego is not None:
             # kinematic escort: placed at the reference gap and speed, so that the gap and
             # relative speed at the event do not depend on how the ego drives
             ego = self.ego
@@ -121,6 +131,14 @@ class ScriptedVehicle(IDMVehicle):
             else:
                 a = ESCORT_KV * (self._final_speed - self.speed)
             self.action["acceleration"] = float(np.clip(a, -self.accel_limit, self.accel_limit))
+
+    def _ego_leads(self) -> bool:
+        """The ego is ahead of the actor and is its leader in its lane (highway-env's
+        own neighbour search: the ego within a metre of the lane's edge counts)."""
+        if self.ego.position[0] <= self.position[0]:
+            return False
+        front, _ = self.road.neighbour_vehicles(self, self.lane_index)
+        return front is self.ego
 
     def step(self, dt: float) -> None:
         if self.mode == "brake" and self.speed + self.action["acceleration"] * dt \

@@ -148,6 +148,11 @@ class CutInScript(EventScript):
                          hold_relative=cfg.hold_relative_speed)
                 self.actors.append(v)
                 self._vehicle[i], self._state[i] = v, "setup"
+            elif state == "setup" and v.yielded:
+                # the ego moved in front of it before the cut-in: not met as scripted
+                self.log("cut_in", env, v, t0, completed=False, cleared=self._cleared[i])
+                self.retire(v)
+                self._state[i] = "done"
             elif state == "setup" and now >= t0 - 1e-9:
                 v.target_lane_index = lane_index(road, lane_of(ego))
                 self._state[i] = "crossing"
