@@ -246,11 +246,42 @@ def test_aggressive_overtaking_cut_in_passes_the_ego_and_enters_its_lane_ahead()
 
 def test_dense_scene_has_its_vehicles():
     cfg = replace(get_scenario("dense"), env=replace(get_scenario("dense").env, duration=1.0))
-    adapter, env, _ = run(cfg, 0, 1)
+    adapter, env, script = run(cfg, 0, 1)
     try:
-        assert len(env.road.vehicles) == 51 and len(env.road.network.lanes_list()) == 4
+        assert len(env.road.vehicles) + len(script.removed) == 51
+        assert len(script.removed) <= 3 and len(env.road.network.lanes_list()) == 4
     finally:
         adapter.close()
+
+
+def _nearest_ahead(env):
+    ego = env.vehicle
+    gaps = [bumper_gap(ego, v) for v in env.road.vehicles
+            if v is not ego and lane_of(v) == lane_of(ego) and v.position[0] > ego.position[0]]
+    return min(gaps, default=float("inf"))
+
+
+def test_dense_starts_the_ego_with_its_lane_clear_for_its_headway():
+    # highway-env's dense placement puts a car a few metres ahead of the ego on some seeds
+    # (seeds 11, 13 and 16 crashed every planner within 1.2 s); the scenario clears the
+    # ego's lane for start_headway_s of its speed, and only there
+    dense = get_scenario("dense")
+    short = replace(dense.env, duration=1.0)
+    raw, cleared = [], []
+    for seed in (11, 13, 16):
+        for cfg, out in ((replace(dense, env=short, start_headway_s=0.0), raw),
+                         (replace(dense, env=short), cleared)):
+            adapter, env, script = run(cfg, seed, 0)
+            try:
+                out.append(_nearest_ahead(env))
+                if out is cleared:
+                    assert all(lane_of(v) == lane_of(env.vehicle) for v in script.removed)
+            finally:
+                adapter.close()
+    assert max(raw) < 10.0  # the hazard is real
+    assert min(cleared) >= 1.0 * 25.0  # 1 s at the ego's 25 m/s
+    with pytest.raises(ValueError, match="start_headway_s"):
+        replace(dense, start_headway_s=-1.0)
 
 
 def test_observed_cut_ins_are_logged_and_the_ego_target_speed_lets_mobil_see_the_ego():
