@@ -39,6 +39,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    "scenario's own)")
     p.add_argument("--episodes", type=int_at_least(1), default=10,
                    help="episodes per setting (the peers run as many)")
+    p.add_argument("--fit-episodes", type=int_at_least(1), default=None,
+                   help="sim horizon: held-out episodes the calibrated hull is fitted on "
+                   "(default: 3 in noise mode, 16 with the detector)")
     p.add_argument("--perception", default="noise", choices=("oracle", "noise", "detector"),
                    help="oracle: true boxes; noise: Gaussian noise, misses, false positives; "
                    "detector: the bundled lidar detector on simulated scans")
@@ -333,7 +336,7 @@ def _horizon(args: argparse.Namespace, bases) -> int:
                       latency_s=args.latency[0], planner=replace(base.planner, p=args.p[0]))
         out = args.out / cfg.scenario if len(bases) > 1 else args.out
         try:
-            res = horizon_table(cfg, args.hull, args.episodes)
+            res = horizon_table(cfg, args.hull, args.episodes, args.fit_episodes)
         except ValueError as exc:
             raise CommandError(str(exc)) from None
         paths = write_horizon(out, res)

@@ -19,7 +19,11 @@ import numpy as np
 from sim_harness.calibrate import HELD_OUT_SEED
 from sim_harness.config import SimConfig
 from sim_harness.forecast_model import forecast_label
-from sim_harness.horizon_calibration import fit_horizon_calibration, horizon_coverage
+from sim_harness.horizon_calibration import (
+    FIT_EPISODES,
+    fit_horizon_calibration,
+    horizon_coverage,
+)
 
 #: The scored episodes' seeds start here (the calibrator's are HELD_OUT_SEED onwards).
 SCORE_SEED = HELD_OUT_SEED + 500_000
@@ -36,7 +40,9 @@ def horizon_table(cfg: SimConfig, methods, episodes: int, fit_episodes: int | No
                       "p": cfg.planner.p, "risk_allocation": cfg.planner.risk_allocation,
                       "forecast": forecast_label(cfg.tracker.forecast),
                       "lateral_noise": cfg.tracker.lateral_noise,
-                      "episodes": int(episodes)}
+                      "episodes": int(episodes),
+                      "fit_episodes": int(fit_episodes if fit_episodes is not None
+                                          else FIT_EPISODES[cfg.perception])}
     if cal is not None:
         res["calibration_pairs"] = list(cal.pairs)
     res["methods"] = methods
@@ -52,7 +58,8 @@ def write_horizon(out: Path, res: dict) -> list[Path]:
     lines = [f"# Forecast hull coverage per horizon step: {st['scenario']}, {st['perception']} "
              f"perception, miscalibration {st['miscalibration']:g}", "",
              f"Forecast {st['forecast']}; risk allocation {st['risk_allocation']} (the level "
-             f"per step below); {st['episodes']} held-out episodes scored. Intervals: "
+             f"per step below); the calibrated hull fitted on {st.get('fit_episodes', '?')} "
+             f"held-out episodes, {st['episodes']} others scored. Intervals: "
              "95 % cluster-robust over episodes (pairs of one episode share its vehicles and "
              "scenes, so an interval over pairs, which the JSON keeps as wilson_lo / "
              "wilson_hi, would be too narrow).", "",

@@ -478,6 +478,8 @@ def test_atomic_outputs_get_the_usual_file_mode(tmp_path):
     (["sim", "horizon", "--perception", "oracle"], ["sim horizon needs uncertain perception"]),
     (["sim", "horizon", "--p", "0.9,0.95"], ["sim horizon scores one setting"]),
     (["sim", "horizon", "--hull", "median,jiont"], ["--hull must name", "jiont"]),
+    (["sim", "horizon", "--fit-episodes", "0"], ["--fit-episodes"]),
+    (["sim", "--maneuver-lateral-noise", "-1"], ["--maneuver-lateral-noise"]),
 ])
 def test_sim_forecast_and_horizon_refusals_are_one_line(argv, needles, tmp_path, capsys):
     out = tmp_path / "o"

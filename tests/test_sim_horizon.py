@@ -177,6 +177,17 @@ def test_horizon_coverage_pools_its_episodes_and_intervals_span_them():
     assert np.isnan(one["joint"]["lo"][0]) and np.isfinite(one["joint"]["wilson_lo"][0])
 
 
+def test_horizon_table_records_how_many_episodes_it_fitted_on(tmp_path):
+    from sim_harness.horizon_report import horizon_table, write_horizon
+
+    cfg = _short()
+    res = horizon_table(cfg, ["calibrated"], 2, fit_episodes=1)
+    assert res["setting"]["fit_episodes"] == 1 and res["setting"]["episodes"] == 2
+    assert horizon_table(cfg, ["median"], 2)["setting"]["fit_episodes"] == 3  # noise default
+    md = write_horizon(tmp_path, res)[1].read_text()
+    assert "fitted on 1 held-out episodes, 2 others scored" in md
+
+
 def test_horizon_calibration_holds_its_level_on_its_own_pairs():
     """Split conformal: on its calibration pairs each step's hull holds at least
     ceil((n + 1) p) / n of them per class and distance bin, so at least p overall; the
