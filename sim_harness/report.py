@@ -19,7 +19,7 @@ import numpy as np
 
 from sim_harness.conflict_metrics import fisher_greater, wilson_interval
 from sim_harness.episode import KEY_COLUMNS, STAGES
-from uncertain_objects.stats import clopper_pearson
+from uncertain_objects.stats import clopper_pearson, cluster_interval
 
 MEAN_COLUMNS = ("distance_m", "mean_speed", "coverage", "coverage_horizon", "hull_area_ratio",
                 "blocked_share", "emergency_share", "hard_brake_s", "min_gap_m")
@@ -119,6 +119,8 @@ def conflict_entry(rs: Sequence[dict]) -> dict:
     events, hit = _count(rs, "events"), _count(rs, "event_collisions")
     km = sum(r["distance_m"] for r in rs) / 1000.0
     nan = float("nan")
+    per_ep = [r for r in rs if _finite(r.get("conflict_pairs"))]
+    n_ep = [r["conflict_pairs"] for r in per_ep]
     return {
         "scenario": rs[0].get("scenario", "cruise"),
         "conflict_pairs": pairs, "missed_conflicts": missed, "false_alarms": alarms,
@@ -126,6 +128,11 @@ def conflict_entry(rs: Sequence[dict]) -> dict:
         "missed_conflict_ci95": list(wilson_interval(missed, pairs)) if pairs else [nan, nan],
         "false_alarm_rate": alarms / pairs if pairs else nan,
         "false_alarm_ci95": list(wilson_interval(alarms, pairs)) if pairs else [nan, nan],
+        # over episodes (the pairs of one episode are correlated)
+        "missed_conflict_ci95_episodes": list(cluster_interval(
+            [r["missed_conflicts"] for r in per_ep], n_ep)) if pairs else [nan, nan],
+        "false_alarm_ci95_episodes": list(cluster_interval(
+            [r["false_alarms"] for r in per_ep], n_ep)) if pairs else [nan, nan],
         "events": events, "event_collisions": hit,
         "event_collision_rate": hit / events if events else nan,
         "event_collision_ci95": list(clopper_pearson(hit, events)) if events else [nan, nan],
@@ -179,6 +186,10 @@ CONFLICT_DEFINITIONS = (
      "so the interval is narrower than one over episodes would be)"),
     ("false-alarm rate", "share of the pairs that the hulls blocked while the recorded "
      "motion leaves the candidate free (the cost of caution), with a Wilson 95% interval"),
+    ("over episodes", "the rate's 95% interval over episodes instead of pairs (the "
+     "cluster-robust interval of uncertain_objects.stats.cluster_interval: the pooled "
+     "rate's standard error from the episodes' own rates, Student's t on episodes - 1 "
+     "degrees of freedom), the one to compare methods by; a dash with one episode"),
     ("regret", "mean over planning steps of the progress [m] of the best candidate that "
      "the recorded motion leaves free minus the progress of the candidate driven"),
     ("events", "scripted hazards met (cut-ins, hard braking, cut-outs, fast cars from "
@@ -203,20 +214,28 @@ def conflict_markdown(summary: dict) -> list[str]:
     if not any(s.get("conflict_pairs") or s.get("events") for s in rows):
         return []  # nothing scored (rows from before the conflict columns)
 
+    def span(lo_hi):
+        if lo_hi is None or not all(_finite(v) for v in lo_hi):
+            return "-"
+        return f"[{_f(lo_hi[0], 4)}, {_f(lo_hi[1], 4)}]"
+
     def ci(x, lo_hi, digits):
         return "-" if x is None else f"{_f(x, digits)} [{_f(lo_hi[0], digits)}, " \
             f"{_f(lo_hi[1], digits)}]"
 
     lines = ["", "## Conflicts, events and comfort", "",
-             "| setting | pairs | missed-conflict rate [95% CI] | false-alarm rate [95% CI] "
+             "| setting | pairs | missed-conflict rate [95% CI] | over episodes "
+             "| false-alarm rate [95% CI] | over episodes "
              "| regret [m] | events | event collisions [95% CI] | collisions/km "
              "| TTC < 0.95 s | max abs jerk [m/s^3] | comfort violations |",
-             "|---" * 11 + "|"]
+             "|---" * 13 + "|"]
     for s in rows:
         lines.append(
             f"| {s['setting']} | {s['conflict_pairs']} "
             f"| {ci(s['missed_conflict_rate'], s['missed_conflict_ci95'], 4)} "
+            f"| {span(s.get('missed_conflict_ci95_episodes'))} "
             f"| {ci(s['false_alarm_rate'], s['false_alarm_ci95'], 4)} "
+            f"| {span(s.get('false_alarm_ci95_episodes'))} "
             f"| {_f(s['mean_regret'], 2)} | {s['events']} "
             f"| {ci(s['event_collision_rate'], s['event_collision_ci95'], 3)} "
             f"| {_f(s['collisions_per_km'])} | {_f(s['mean_ttc_below_0_95s_share'])} "

@@ -222,6 +222,14 @@ def test_summary_pools_pairs_and_keys_progress_by_scenario(tmp_path):
     assert med["false_alarm_rate"] == pytest.approx(5 / 40)
     lo, hi = med["missed_conflict_ci95"]
     assert 0 < lo < 1 / 40 < hi < 0.2
+    # over episodes: rates 0.1 and 0 on 10 and 30 pairs; residuals (1 - 10/40, -30/40),
+    # se = sqrt(2 * (0.75^2 + 0.75^2)) / 40, t(0.975, 1) = 12.706: clipped at 0
+    elo, ehi = med["missed_conflict_ci95_episodes"]
+    half = 12.706204736174707 * np.sqrt(2 * 2 * 0.75 ** 2) / 40
+    assert (elo, ehi) == pytest.approx((0.0, 1 / 40 + half))
+    assert s["cut_in/oracle/oracle/p=-/m=1"]["missed_conflict_ci95_episodes"] == [0.0, 0.0]
+    assert s["braking_lead/noise/median/p=-/m=1"]["false_alarm_ci95_episodes"] == [None, None]
+    assert s["braking_lead/oracle/oracle/p=-/m=1"]["false_alarm_ci95_episodes"] == [None, None]
     assert med["events"] == 6 and med["event_collisions"] == 1
     assert med["collisions_per_km"] == pytest.approx(1 / 0.2)
     assert med["progress_vs_oracle"] == pytest.approx(0.5)  # the cut_in oracle's 400 m
