@@ -41,7 +41,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="episodes per setting (the peers run as many)")
     p.add_argument("--fit-episodes", type=int_at_least(1), default=None,
                    help="sim horizon: held-out episodes the calibrated hull is fitted on "
-                   "(default: 3 in noise mode, 16 with the detector)")
+                   "(default: 3 in noise mode, 32 with the detector)")
     p.add_argument("--perception", default="noise", choices=("oracle", "noise", "detector"),
                    help="oracle: true boxes; noise: Gaussian noise, misses, false positives; "
                    "detector: the bundled lidar detector on simulated scans")

@@ -40,12 +40,14 @@ from uncertain_objects import Calibrator, UncertainBoxes, confidence_hulls
 from uncertain_objects.stats import cluster_interval, wilson
 
 #: Held-out episodes the horizon calibration drives, each this long whatever the
-#: setting's episodes are. Detector perception: 16 (about 25 s each on 2 cores); in
-#: `cruise` its calibrated hulls held 0.70-0.89 per step on 4 other episodes when
-#: fitted on 1, 0.88-0.91 on 4, and on 8 others 0.90-0.94 fitted on 8, 0.925-0.944
-#: on 16 (nominal 0.95): one episode's pairs share vehicles and scenes, so few
-#: episodes are few independent draws.
-FIT_EPISODES = {"noise": 3, "detector": 16}
+#: setting's episodes are. Detector perception (only ``sim horizon`` fits it; closed-loop
+#: episodes use the detector's own calibration): 32, about 25 s each on 2 cores. One
+#: episode's pairs share its vehicles and scenes, so few episodes are few independent
+#: draws: in `cruise` (nominal 0.9, the must-show options, the same 16 other episodes
+#: scored) calibrated hulls held 0.866-0.899 per step fitted on 16 (0.4 s 3.4 points
+#: under) and 0.907-0.928 fitted on 32; at nominal 0.95 on an older code 0.70-0.89
+#: fitted on 1, 0.88-0.91 on 4, 0.925-0.944 on 16.
+FIT_EPISODES = {"noise": 3, "detector": 32}
 FIT_DURATION_S = 30.0
 
 
