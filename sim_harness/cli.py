@@ -149,6 +149,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="the tracker's maneuver pass across the road [m^2/s^3] (default: "
                    "the filter's own): a track that a lane change takes out of the gate "
                    "is offered its detection again at this density")
+    p.add_argument("--tentative-checks", action="store_true",
+                   help="the planner also checks against tentative tracks with two hits "
+                   "and replans when one appears")
     p.add_argument("--forecast-model", default="mixture", choices=("mixture", "lane_keep",
                                                                      "quantile"),
                    help="error model of a fitted forecast: mixture (lateral lane-change "
@@ -224,6 +227,7 @@ def _base_config(args: argparse.Namespace, scenario: str = "cruise"):
     tracker = replace(base.tracker, forecast=_forecast(args.forecast, scenario),
                       lateral_noise=args.lateral_noise,
                       maneuver_lateral_noise=args.maneuver_lateral_noise,
+                      tentative_checks=args.tentative_checks,
                       braking_forecast=args.braking_forecast,
                       lane_forecast=args.lane_forecast,
                       calibrate_detections=args.calibrate_detections,

@@ -190,6 +190,12 @@ class TrackerConfig:
         the road in the frame it starts, its track coasts in its old lane and dies,
         and the planner sees no car in the lane it enters until the new track is
         confirmed (docs/design.md, "tracker").
+    tentative_checks : the planner also checks against tentative tracks seen in the
+        current frame with at least two hits (:meth:`sim_harness.tracker.Tracker.checked`),
+        and replans at once when such a track first appears: a car met at a short gap
+        (a dense start, a car revealed by occlusion) acts on the plan one frame after
+        it is first seen instead of after ``confirm_hits`` frames and the next planning
+        step. Off by default: such a track's velocity rests on two frames.
     initiation_speed_std : along-road speed std [m/s] of the two-point initiation
         pass (None: off; :func:`sim_harness.tracker.tracker_step`): a track born last
         frame that no detection fits within the gate of its birth prior (the ego's
@@ -230,6 +236,7 @@ class TrackerConfig:
     lateral_noise: float | None = None
     maneuver_noise: float | None = 50.0
     maneuver_lateral_noise: float | None = None
+    tentative_checks: bool = False
     braking_forecast: bool = False
     initiation_speed_std: float | None = 20.0
     lane_forecast: bool = False

@@ -155,6 +155,7 @@ def run_episode(cfg: SimConfig, seed: int, record: bool = False,
     plan: Plan | None = None
     step_in_plan = 0
     lost_tracks = 0
+    planned = np.zeros(0, dtype=np.int64)  # the track ids of the last plan
     dt = 0.0
     while True:
         log.observe(scene)
@@ -169,7 +170,7 @@ def run_episode(cfg: SimConfig, seed: int, record: bool = False,
         if injector is not None and injector.reset_tracker:
             tracker.reset()
         tracker.step(dets, dt)
-        tracks = tracker.confirmed()
+        tracks = tracker.checked()
         if confirmed > 0 and not np.any(tracker.tracks.hits >= 2):
             counts.add("tracker_reset", f"t={scene.time:.1f}s tracker lost all "
                        f"{confirmed} confirmed tracks")
@@ -178,8 +179,9 @@ def run_episode(cfg: SimConfig, seed: int, record: bool = False,
             lost_tracks -= 1
         degraded |= lost_tracks > 0
         timings["tracker"] += clock() - t
+        fresh = cfg.tracker.tentative_checks and bool(np.setdiff1d(tracks.ids, planned).size)
         replan = plan is None or step_in_plan >= cfg.planner.replan_every \
-            or plan.kind == "brake" or degraded
+            or plan.kind == "brake" or degraded or fresh
         if degraded:
             t = clock()
             plan = planner.brake(scene.ego, scene.ego_length, scene.lanes_y)
@@ -197,6 +199,7 @@ def run_episode(cfg: SimConfig, seed: int, record: bool = False,
             t = clock()
             plan = planner.plan(scene.ego, scene.ego_length, scene.ego_width, scene.lanes_y,
                                 preds, _true_future(scene, times))
+            planned = tracks.ids.copy()
             step_in_plan = 0
             timings["planner"] += clock() - t
             t = clock()

@@ -313,6 +313,16 @@ class Tracker:
         """The tracks with at least ``cfg.confirm_hits`` detections."""
         return self.tracks.select(self.tracks.hits >= self.cfg.confirm_hits)
 
+    def checked(self) -> Tracks:
+        """The tracks the planner checks against: the confirmed ones and, with
+        ``cfg.tentative_checks``, the tentative ones seen in this frame with two hits
+        or more (their velocity is two positions' difference, not the birth prior)."""
+        t = self.tracks
+        keep = t.hits >= self.cfg.confirm_hits
+        if self.cfg.tentative_checks:
+            keep |= (t.hits >= 2) & (t.misses == 0)
+        return t.select(keep)
+
     def reset(self) -> None:
         """Drop every track (ids keep counting up)."""
         self.tracks = Tracks()

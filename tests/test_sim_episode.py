@@ -162,3 +162,20 @@ def test_report_with_detector_stage_timings(tmp_path):
     assert "of perceive: scan 0.5 s" in text
     assert (tmp_path / "timings.csv").read_text().splitlines()[0].endswith(
         "scan,gridmap,detector")
+
+
+@pytest.mark.parametrize("tentative", [False, True])
+def test_tentative_checks_replan_when_a_new_track_reaches_two_hits(tentative, monkeypatch):
+    # dense seed 16 as highway-env places it: a car 3 m ahead of the ego from the first
+    # frame. Plans last replan_every (2) steps; with tentative checks the car's track
+    # reaches two hits at step 1 and the planner replans there, one frame early
+    import sim_harness.scenarios.traffic as traffic
+    from sim_harness.config import TrackerConfig, oracle_peer
+
+    monkeypatch.setattr(traffic.DenseScript, "_on_reset", lambda self, env, now: None)
+    base = replace(default_config(), scenario="dense",
+                   env=replace(traffic.DenseConfig().env, duration=1.0),
+                   tracker=TrackerConfig(tentative_checks=tentative))
+    frames = run_episode(oracle_peer(base), 16, record=True).frames
+    kept = np.array_equal(frames[1].plan, frames[0].plan[1:])
+    assert kept is (not tentative)

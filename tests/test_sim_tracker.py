@@ -451,3 +451,20 @@ def test_the_lateral_maneuver_density_is_validated_and_used():
     assert TrackerConfig(lateral_noise=0.02, maneuver_lateral_noise=40.0).maneuver == (50.0, 40.0)
     with pytest.raises(ValueError, match="maneuver_lateral_noise"):
         TrackerConfig(maneuver_lateral_noise=0.0)
+
+
+def test_tentative_tracks_are_checked_from_their_second_hit_when_asked():
+    def run(cfg, frames):
+        tracker = Tracker(cfg)
+        tracker.velocity_prior = np.array([20.0, 0.0])
+        out = []
+        for k, seen in enumerate(frames):
+            tracker.step(_det([[20.0 + 4.0 * k, 0.0]]) if seen else NONE, 0.2 if k else 0.0)
+            out.append((len(tracker.confirmed()), len(tracker.checked())))
+        return out
+
+    frames = [True, True, False, True, True]
+    # off: only confirmed tracks (3 hits); on: from the second hit while it is seen
+    assert run(TrackerConfig(), frames) == [(0, 0), (0, 0), (0, 0), (1, 1), (1, 1)]
+    assert run(TrackerConfig(tentative_checks=True), frames) == \
+        [(0, 0), (0, 1), (0, 0), (1, 1), (1, 1)]
