@@ -83,12 +83,10 @@ class ForecastPairs:
     times: np.ndarray
     boxes: list[list[UncertainBoxes]]
     corners: list[list[np.ndarray]]
-    episodes: list[list[int]] | None = None
+    episodes: list[list[int]]
 
     def episode_of(self, j: int) -> np.ndarray:
         """(K,) the episode of each of step j's stacked pairs."""
-        if self.episodes is None:
-            raise ValueError("these pairs carry no episode index")
         return np.concatenate([np.full(len(b), e, dtype=np.int64)
                                for b, e in zip(self.boxes[j], self.episodes[j])]
                               or [np.zeros(0, dtype=np.int64)])
@@ -190,13 +188,19 @@ def calibration_key(cfg: SimConfig) -> SimConfig:
                    scenario=cfg.calibrated_on, calibration_scenario=None)
 
 
+def fit_episode_count(cfg: SimConfig, episodes: int | None = None) -> int:
+    """Held-out episodes a horizon fit of ``cfg`` drives: ``episodes``, or
+    :data:`FIT_EPISODES` for its perception."""
+    return FIT_EPISODES[cfg.perception] if episodes is None else int(episodes)
+
+
 def fit_horizon_calibration(cfg: SimConfig, episodes: int | None = None) -> HorizonCalibrator:
     """The setting's horizon calibrator, fitted on held-out episodes (cached per
     process and setting; ``episodes`` None: :data:`FIT_EPISODES`)."""
     if cfg.perception not in FIT_EPISODES:
         raise ValueError(f"hull 'calibrated' is fitted for perception noise or detector, got "
                          f"{cfg.perception!r}")
-    n = FIT_EPISODES[cfg.perception] if episodes is None else int(episodes)
+    n = fit_episode_count(cfg, episodes)
     if n < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes!r}")
     return _fit(calibration_key(cfg), n)

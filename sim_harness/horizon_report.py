@@ -20,7 +20,7 @@ from sim_harness.calibrate import HELD_OUT_SEED
 from sim_harness.config import SimConfig
 from sim_harness.forecast_model import forecast_label
 from sim_harness.horizon_calibration import (
-    FIT_EPISODES,
+    fit_episode_count,
     fit_horizon_calibration,
     horizon_coverage,
 )
@@ -41,8 +41,7 @@ def horizon_table(cfg: SimConfig, methods, episodes: int, fit_episodes: int | No
                       "forecast": forecast_label(cfg.tracker.forecast),
                       "lateral_noise": cfg.tracker.lateral_noise,
                       "episodes": int(episodes),
-                      "fit_episodes": int(fit_episodes if fit_episodes is not None
-                                          else FIT_EPISODES[cfg.perception])}
+                      "fit_episodes": fit_episode_count(cfg, fit_episodes)}
     if cal is not None:
         res["calibration_pairs"] = list(cal.pairs)
     res["methods"] = methods
